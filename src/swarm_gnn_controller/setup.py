@@ -1,0 +1,34 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+
+package_name = 'swarm_gnn_controller'
+DESCRIPTION = 'SwarmNet GNN controller: imitation training, evaluation, controller node.'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/models', glob('models/*')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Swarm stack maintainers',
+    maintainer_email='swarm-stack@example.com',
+    description=DESCRIPTION,
+    license='Apache-2.0',
+    # colcon discovers the tests through this extra (setuptools dropped tests_require).
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'train = swarm_gnn_controller.train:main',
+            'evaluate = swarm_gnn_controller.evaluate:main',
+            'gnn_controller = swarm_gnn_controller.controller_node:main',
+        ],
+    },
+)

@@ -1,0 +1,33 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+
+package_name = 'swarm_sim'
+DESCRIPTION = 'PyBullet Crazyflie swarm simulator, velocity PID, noise relay, metrics, bring-up.'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Swarm stack maintainers',
+    maintainer_email='swarm-stack@example.com',
+    description=DESCRIPTION,
+    license='Apache-2.0',
+    # colcon discovers the tests through this extra (setuptools dropped tests_require).
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'sim_node = swarm_sim.sim_node:main',
+            'pid_node = swarm_sim.pid_node:main',
+        ],
+    },
+)

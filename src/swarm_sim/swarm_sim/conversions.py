@@ -1,0 +1,144 @@
+"""Conversions between swarm messages and NumPy arrays, without per-element Python loops.
+
+Flat ``float64[]`` message fields are ``array.array('d')`` in rclpy; they are filled from and
+read into NumPy through the buffer protocol. Decoders validate what they read (lengths that match
+the id count, finite numbers) and raise :class:`MessageError` with a one-line reason, so a node
+can reject and count a bad message instead of crashing.
+"""
+
+from array import array
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class MessageError(ValueError):
+    """A message whose content cannot be used (wrong lengths, non-finite numbers, ...)."""
+
+
+def to_float64_array(values):
+    """Return ``values`` flattened into an ``array('d')`` for a ``float64[]`` field."""
+    out = array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
+def to_int32_array(values):
+    """Return ``values`` flattened into an ``array('i')`` for an ``int32[]`` field."""
+    out = array('i')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.int32).tobytes())
+    return out
+
+
+def _floats(field, name, rows, width):
+    values = np.frombuffer(field, dtype=np.float64) if len(field) else np.zeros(0)
+    if values.size != rows * width:
+        raise MessageError(f'{name} has {values.size} values, expected {rows} x {width}')
+    if not np.all(np.isfinite(values)):
+        raise MessageError(f'{name} contains non-finite values')
+    return values.reshape(rows, width)
+
+
+def stamp_to_seconds(stamp):
+    """Return a ``builtin_interfaces/Time`` as float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def seconds_to_stamp(msg_stamp, seconds):
+    """Write float ``seconds`` into a ``builtin_interfaces/Time`` (exact for whole nanoseconds)."""
+    nanoseconds = int(round(seconds * 1e9))
+    msg_stamp.sec, msg_stamp.nanosec = divmod(nanoseconds, 1_000_000_000)
+    return msg_stamp
+
+
+@dataclass(frozen=True)
+class SwarmStateArrays:
+    """Decoded ``swarm_msgs/SwarmState``: entry k of each array is drone ``ids[k]``."""
+
+    step: int
+    time: float        # [s] sim time of the state
+    ids: np.ndarray    # (N,) int
+    position: np.ndarray   # (N, 3) [m]
+    velocity: np.ndarray   # (N, 3) [m/s]
+    flags: np.ndarray  # (N,) uint8
+
+
+def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientation=None):
+    """Fill a ``SwarmState`` message from arrays (see :class:`SwarmStateArrays`)."""
+    seconds_to_stamp(msg.header.stamp, time_s)
+    msg.header.frame_id = 'world'
+    msg.step = int(step)
+    msg.ids = to_int32_array(ids)
+    msg.positions = to_float64_array(position)
+    msg.velocities = to_float64_array(velocity)
+    msg.orientations = to_float64_array(orientation if orientation is not None else [])
+    msg.flags = np.ascontiguousarray(flags, dtype=np.uint8).tobytes()
+    return msg
+
+
+def read_swarm_state(msg):
+    """Decode a ``SwarmState`` message into :class:`SwarmStateArrays`; raise MessageError."""
+    ids = np.frombuffer(msg.ids, dtype=np.int32) if len(msg.ids) else np.zeros(0, np.int32)
+    n = ids.size
+    if len(np.unique(ids)) != n:
+        raise MessageError('ids contains duplicates')
+    flags = np.frombuffer(bytes(msg.flags), dtype=np.uint8) if len(msg.flags) else \
+        np.zeros(0, np.uint8)
+    if flags.size != n:
+        raise MessageError(f'flags has {flags.size} values, expected {n}')
+    return SwarmStateArrays(
+        step=int(msg.step), time=stamp_to_seconds(msg.header.stamp), ids=ids,
+        position=_floats(msg.positions, 'positions', n, 3),
+        velocity=_floats(msg.velocities, 'velocities', n, 3), flags=flags)
+
+
+@dataclass(frozen=True)
+class WorldArrays:
+    """Decoded ``swarm_msgs/World``."""
+
+    goal: np.ndarray               # (3,) [m]
+    goal_tolerance: float          # [m]
+    altitude: float                # [m]
+    obstacle_centres: np.ndarray   # (M, 3) [m]
+    obstacle_radii: np.ndarray     # (M,) [m]
+    obstacle_heights: np.ndarray   # (M,) [m]
+    obstacle_shapes: np.ndarray    # (M,) uint8
+    arena_min: np.ndarray          # (3,) [m]
+    arena_max: np.ndarray          # (3,) [m]
+
+
+def fill_world(msg, time_s, world):
+    """Fill a ``World`` message from :class:`WorldArrays`."""
+    seconds_to_stamp(msg.header.stamp, time_s)
+    msg.header.frame_id = 'world'
+    msg.goal.x, msg.goal.y, msg.goal.z = (float(v) for v in world.goal)
+    msg.goal_tolerance = float(world.goal_tolerance)
+    msg.altitude = float(world.altitude)
+    msg.obstacle_centres = to_float64_array(world.obstacle_centres)
+    msg.obstacle_radii = to_float64_array(world.obstacle_radii)
+    msg.obstacle_heights = to_float64_array(world.obstacle_heights)
+    msg.obstacle_shapes = np.ascontiguousarray(world.obstacle_shapes, np.uint8).tobytes()
+    msg.arena_min.x, msg.arena_min.y, msg.arena_min.z = (float(v) for v in world.arena_min)
+    msg.arena_max.x, msg.arena_max.y, msg.arena_max.z = (float(v) for v in world.arena_max)
+    return msg
+
+
+def read_world(msg):
+    """Decode a ``World`` message into :class:`WorldArrays`; raise MessageError."""
+    m = len(msg.obstacle_radii)
+    shapes = np.frombuffer(bytes(msg.obstacle_shapes), dtype=np.uint8) if m else \
+        np.zeros(0, np.uint8)
+    if shapes.size != m:
+        raise MessageError(f'obstacle_shapes has {shapes.size} values, expected {m}')
+    goal = np.array([msg.goal.x, msg.goal.y, msg.goal.z])
+    scalars = np.array([msg.goal_tolerance, msg.altitude])
+    if not (np.all(np.isfinite(goal)) and np.all(np.isfinite(scalars))):
+        raise MessageError('goal, goal_tolerance or altitude is not finite')
+    return WorldArrays(
+        goal=goal, goal_tolerance=float(msg.goal_tolerance), altitude=float(msg.altitude),
+        obstacle_centres=_floats(msg.obstacle_centres, 'obstacle_centres', m, 3),
+        obstacle_radii=_floats(msg.obstacle_radii, 'obstacle_radii', m, 1)[:, 0],
+        obstacle_heights=_floats(msg.obstacle_heights, 'obstacle_heights', m, 1)[:, 0],
+        obstacle_shapes=shapes,
+        arena_min=np.array([msg.arena_min.x, msg.arena_min.y, msg.arena_min.z]),
+        arena_max=np.array([msg.arena_max.x, msg.arena_max.y, msg.arena_max.z]))

@@ -1,0 +1,44 @@
+"""QoS profiles of the swarm stack, named for what the data is. Defined here once."""
+
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+
+#: High-rate state in real-time mode: the newest sample matters, a lost one is replaced soon.
+SENSOR_STATE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=5,
+    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+#: Lockstep traffic: every step's sample must arrive, in order.
+LOCKSTEP_STATE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: Commands (velocity setpoints, rotor speeds) in both clock modes.
+COMMAND = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: The world description: published once, kept for late joiners (latched).
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Discrete events and metrics: few, all of them wanted.
+EVENTS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: /clock as published by the simulator (rclpy's time source subscribes best effort).
+CLOCK = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def state_qos(clock_mode):
+    """Return the QoS of state topics for a clock mode ('lockstep' or 'realtime')."""
+    return LOCKSTEP_STATE if clock_mode == 'lockstep' else SENSOR_STATE
