@@ -29,5 +29,13 @@ setup(
             'plot = boids_expert.plot:main',
             'boids_controller = boids_expert.controller_node:main',
         ],
+        # Node classes, for composing several in one process (swarm_sim.bringup).
+        'swarm_stack.nodes': [
+            'boids_expert.boids_controller = boids_expert.controller_node:BoidsControllerNode',
+        ],
+        # ROS-free policies, for the in-process runner (swarm_sim.episode).
+        'swarm_stack.policies': [
+            'boids = boids_expert.policy:make_policy',
+        ],
     },
 )

@@ -30,5 +30,14 @@ setup(
             'evaluate = swarm_gnn_controller.evaluate:main',
             'gnn_controller = swarm_gnn_controller.controller_node:main',
         ],
+        # Node classes, for composing several in one process (swarm_sim.bringup).
+        'swarm_stack.nodes': [
+            'swarm_gnn_controller.gnn_controller = '
+            'swarm_gnn_controller.controller_node:GnnControllerNode',
+        ],
+        # ROS-free policies, for the in-process runner (swarm_sim.episode).
+        'swarm_stack.policies': [
+            'gnn = swarm_gnn_controller.policy:GnnPolicy.from_checkpoint',
+        ],
     },
 )

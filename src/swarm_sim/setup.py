@@ -28,6 +28,17 @@ setup(
         'console_scripts': [
             'sim_node = swarm_sim.sim_node:main',
             'pid_node = swarm_sim.pid_node:main',
+            'noise_relay = swarm_sim.noise_relay:main',
+            'metrics_node = swarm_sim.metrics_node:main',
+            'swarm_up = swarm_sim.swarm_up:main',
+            'inject = swarm_sim.inject:main',
+        ],
+        # Node classes, for composing several in one process (swarm_sim.bringup).
+        'swarm_stack.nodes': [
+            'swarm_sim.sim_node = swarm_sim.sim_node:SimNode',
+            'swarm_sim.pid_node = swarm_sim.pid_node:PidNode',
+            'swarm_sim.noise_relay = swarm_sim.noise_relay:NoiseRelayNode',
+            'swarm_sim.metrics_node = swarm_sim.metrics_node:MetricsNode',
         ],
     },
 )

@@ -1,0 +1,50 @@
+"""GNN controller node: one per drone, the learned decentralised controller of the thesis.
+
+Builds the drone's graph from its own odom (perfect) and the relay's observed states and world,
+runs one forward pass per controller tick and publishes ``cmd_vel`` = measured velocity +
+predicted velocity change (see :mod:`swarm_sim.controller_node` for topics and timing)::
+
+    ros2 run swarm_gnn_controller gnn_controller --ros-args -r __ns:=/drone0 -p model:=gnn_noise
+
+Only the checkpoint is loaded: no training code is imported.
+"""
+
+from swarm_gnn_controller.checkpoint import CheckpointError
+from swarm_gnn_controller.policy import GnnPolicy
+from swarm_sim.controller_node import COMMON_PARAMS, ControllerNode
+from swarm_sim.node_main import run_node
+from swarm_sim.params import ConfigError, Param
+
+
+class GnnControllerNode(ControllerNode):
+    """Per-drone GNN controller: own odom + observed swarm and world -> cmd_vel."""
+
+    PARAMS = [
+        *COMMON_PARAMS,
+        Param('model', 'gnn_noise', 'checkpoint: a shipped model name or a .pt file path'),
+        Param('max_delta_v', 0.0,
+              'clip of the predicted velocity change per tick [m/s]; 0 disables', 0.0, 20.0),
+    ]
+
+    def __init__(self, **kwargs):
+        super().__init__('controller', **kwargs)
+
+    def make_policy(self, cfg):
+        """Return the GNN policy of the configured checkpoint."""
+        import torch
+
+        torch.set_num_threads(1)  # one forward pass of a tiny graph: threads only cost
+        try:
+            return GnnPolicy.from_checkpoint(cfg['model'],
+                                             max_delta_v=cfg['max_delta_v'] or None)
+        except CheckpointError as error:
+            raise ConfigError(str(error)) from None
+
+
+def main(args=None):
+    """Entry point of ``ros2 run swarm_gnn_controller gnn_controller``."""
+    return run_node(GnnControllerNode, args, prog='swarm_gnn_controller gnn_controller')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,250 @@
+"""Bringing up the swarm graph: which nodes, with which parameters, as processes or composed.
+
+No launch files: :func:`plan_graph` lists the nodes of DESIGN.md's topic graph for a scenario
+(simulator, metrics, and per drone a noise relay, a controller and a PID), and the graph runs
+
+- one process per node (:class:`ProcessGraph`), each started as ``ros2 run`` would: the
+  executable resolved through the ament index, parameters as ``--ros-args``; or
+- composed in this process on one executor (:class:`ComposedGraph`), the node classes found
+  through the ``swarm_stack.nodes`` entry points of the packages.
+"""
+
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+import os
+from pathlib import Path
+import signal
+import subprocess
+import time
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """A controller implementation: its node and the parameter that selects its model."""
+
+    package: str
+    executable: str
+    model_param: str
+    default_model: str
+
+
+CONTROLLERS = {
+    'gnn': ControllerKind('swarm_gnn_controller', 'gnn_controller', 'model', 'gnn_noise'),
+    'boids': ControllerKind('boids_expert', 'boids_controller', 'preset', 'default'),
+}
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph: ``ros2 run PACKAGE EXECUTABLE`` in ``namespace`` with ``params``."""
+
+    package: str
+    executable: str
+    name: str
+    namespace: str
+    params: tuple   # ((name, value), ...)
+
+    @property
+    def label(self):
+        """Fully qualified node name, e.g. ``/drone1/controller``."""
+        return f'{self.namespace.rstrip("/")}/{self.name}'
+
+    @property
+    def drone_id(self):
+        """Drone id of a per-drone node, else None."""
+        ns = self.namespace.strip('/')
+        return int(ns[len('drone'):]) if ns.startswith('drone') else None
+
+    def ros_args(self):
+        """Return the ``--ros-args`` part of the command line."""
+        args = ['--ros-args', '-r', f'__ns:={self.namespace}', '-r', f'__node:={self.name}']
+        for key, value in self.params:
+            args += ['-p', f'{key}:={_param_text(value)}']
+        return args
+
+
+def _param_text(value):
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
+               duration_s=None):
+    """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
+
+    ``noise`` is a :class:`swarm_sim.noise.NoiseParams` for every relay; ``seed`` seeds the
+    episode and, combined with each drone id, its relay's noise.
+    """
+    from swarm_sim.noise import NoiseParams
+
+    kind = CONTROLLERS[controller]
+    model = model or kind.default_model
+    noise = noise or NoiseParams()
+    seed = scenario.seed if seed is None else int(seed)
+    clock = scenario.clock
+    rates = (('clock', clock), ('pid_hz', scenario.pid_hz))
+    sim_params = [('scenario', str(scenario_file)), ('n_drones', scenario.n_drones),
+                  ('clock', clock), ('seed', seed)]
+    if duration_s:
+        sim_params.append(('duration_s', float(duration_s)))
+    specs = [
+        NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
+        NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',
+                 (*rates, ('use_sim_time', True))),
+    ]
+    noise_params = tuple((name, getattr(noise, name)) for name in (
+        'position_sigma', 'velocity_sigma', 'goal_sigma', 'obstacle_sigma', 'model', 'dropout',
+        'delay_steps'))
+    for i in range(scenario.n_drones):
+        ns = f'/drone{i}'
+        common = (*rates, ('use_sim_time', True))
+        specs += [
+            NodeSpec('swarm_sim', 'noise_relay', 'noise_relay', ns,
+                     (*common, ('publish_hz', scenario.ctrl_hz), ('seed', seed), *noise_params)),
+            NodeSpec(kind.package, kind.executable, 'controller', ns,
+                     (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, model))),
+            NodeSpec('swarm_sim', 'pid_node', 'pid', ns,
+                     (*common, ('ctrl_hz', scenario.ctrl_hz))),
+        ]
+    return specs
+
+
+def executable_path(package, executable):
+    """Return the installed path of ``package``'s ``executable`` (as ``ros2 run`` finds it)."""
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise FileNotFoundError(f"package '{package}' not found: build the workspace and "
+                                'source install/setup.bash') from None
+    path = Path(prefix) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"no executable '{executable}' in package '{package}'")
+    return str(path)
+
+
+def node_class(package, executable):
+    """Return the node class registered as ``PACKAGE.EXECUTABLE`` in ``swarm_stack.nodes``."""
+    name = f'{package}.{executable}'
+    for ep in entry_points(group='swarm_stack.nodes'):
+        if ep.name == name:
+            return ep.load()
+    raise LookupError(f'no composable node {name!r}: is package {package!r} installed?')
+
+
+def policy_factory(controller):
+    """Return the ROS-free policy factory ``factory(model) -> policy`` of ``controller``."""
+    for ep in entry_points(group='swarm_stack.policies'):
+        if ep.name == controller:
+            return ep.load()
+    raise LookupError(f'no policy {controller!r}: is its package installed?')
+
+
+class ProcessGraph:
+    """Every node in a process of its own; stdout/stderr of each go to ``log_dir``."""
+
+    def __init__(self, specs, log_dir):
+        self.specs = list(specs)
+        self.log_dir = Path(log_dir)
+        self.processes = {}
+        self.reported = set()
+
+    def start(self):
+        """Start every node; raises FileNotFoundError before starting any if one is missing."""
+        commands = [(spec, [executable_path(spec.package, spec.executable), *spec.ros_args()])
+                    for spec in self.specs]
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        env = dict(os.environ, PYTHONUNBUFFERED='1')
+        for spec, command in commands:
+            log = open(self.log_dir / f'{spec.label.strip("/").replace("/", "_")}.log', 'w')
+            self.processes[spec] = subprocess.Popen(
+                command, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                env=env, start_new_session=True)
+            log.close()
+
+    def deaths(self):
+        """Return the specs of nodes that exited since the last call, with their exit codes."""
+        dead = []
+        for spec, process in self.processes.items():
+            code = process.poll()
+            if code is not None and spec not in self.reported:
+                self.reported.add(spec)
+                dead.append((spec, code))
+        return dead
+
+    def kill(self, label, sig=signal.SIGKILL):
+        """Send ``sig`` to the node called ``label`` (for fault-injection tests)."""
+        for spec, process in self.processes.items():
+            if spec.label == label and process.poll() is None:
+                os.killpg(process.pid, sig)
+                return True
+        return False
+
+    def stop(self, timeout_s=5.0):
+        """Stop every node: SIGINT, then SIGTERM, then SIGKILL; never leaves orphans."""
+        alive = [p for p in self.processes.values() if p.poll() is None]
+        for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0),
+                          (signal.SIGKILL, 2.0)):
+            for process in alive:
+                try:
+                    os.killpg(process.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait
+            while alive and time.monotonic() < deadline:
+                alive = [p for p in alive if p.poll() is None]
+                time.sleep(0.02)
+            if not alive:
+                break
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.wait(timeout=5.0)
+
+
+class ComposedGraph:
+    """Every node composed in this process, on the caller's executor."""
+
+    def __init__(self, specs, executor, context=None):
+        self.specs = list(specs)
+        self.executor = executor
+        self.context = context
+        self.nodes = {}
+
+    def start(self):
+        """Instantiate every node and add it to the executor."""
+        from rclpy.parameter import Parameter
+
+        classes = [(spec, node_class(spec.package, spec.executable)) for spec in self.specs]
+        for spec, cls in classes:
+            overrides = [Parameter(key, value=value) for key, value in spec.params]
+            kwargs = {'namespace': spec.namespace, 'parameter_overrides': overrides}
+            if self.context is not None:
+                kwargs['context'] = self.context
+            node = cls(**kwargs)
+            self.nodes[spec] = node
+            self.executor.add_node(node)
+
+    def deaths(self):
+        """Composed nodes do not die on their own: always empty."""
+        return []
+
+    def kill(self, label):
+        """Remove the node called ``label`` from the graph (for fault-injection tests)."""
+        for spec, node in list(self.nodes.items()):
+            if spec.label == label:
+                self.executor.remove_node(node)
+                node.destroy_node()
+                del self.nodes[spec]
+                return True
+        return False
+
+    def stop(self):
+        """Destroy every node."""
+        for node in self.nodes.values():
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.nodes.clear()

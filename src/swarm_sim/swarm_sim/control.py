@@ -1,0 +1,75 @@
+"""Per-drone control logic shared by the ROS nodes and the in-process runner (no ROS).
+
+Keeping it in one place is what makes a lockstep ROS run and an in-process run of the same
+scenario and seed fly the same trajectories.
+"""
+
+import math
+
+import numpy as np
+
+
+HOLD_GAIN = 1.0        # [1/s] failsafe position hold: v = HOLD_GAIN * (hold - p)
+HOLD_MAX_SPEED = 0.5   # [m/s]
+
+
+def clip_speed(velocity, max_speed):
+    """Return ``velocity`` (2,) scaled down to at most ``max_speed`` [m/s] (0: no clip).
+
+    A non-finite velocity becomes zero.
+    """
+    velocity = np.asarray(velocity, dtype=float)
+    if not np.all(np.isfinite(velocity)):
+        return np.zeros(2)
+    speed = math.hypot(velocity[0], velocity[1])
+    if max_speed > 0 and speed > max_speed:
+        return velocity * (max_speed / speed)
+    return velocity
+
+
+def policy_inputs(drone_id, own, ids, position, velocity, goal, obstacle_centres,
+                  obstacle_radii):
+    """Return the keyword arguments of ``policy.command`` for one drone (batch of one).
+
+    ``own`` (4,) the drone's own x, y, vx, vy (perfect); ``ids`` (N,), ``position`` and
+    ``velocity`` (N, 3) the observed swarm (the drone's own row is dropped); ``goal`` (3,),
+    ``obstacle_centres`` (M, 3) and ``obstacle_radii`` (M,) the observed world.
+    """
+    others = np.asarray(ids) != drone_id
+    obs = np.concatenate([position[others, :2], velocity[others, :2]], axis=1)
+    return {
+        'own': np.asarray(own, dtype=float)[None],
+        'others': obs[None],
+        'others_mask': np.ones((1, len(obs)), dtype=bool),
+        'goal': np.asarray(goal, dtype=float)[None, :2],
+        'obstacles': np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[None, :, :2],
+        'obstacle_radii': np.asarray(obstacle_radii, dtype=float)[None],
+    }
+
+
+class SetpointGuard:
+    """The PID side's failsafe: fresh setpoints pass (clamped), stale ones mean hover in place.
+
+    ``setpoint_timeout_s`` [s sim time]; ``max_speed`` [m/s] clamps what is applied.
+    """
+
+    def __init__(self, setpoint_timeout_s=0.5, max_speed=2.0):
+        self.setpoint_timeout_ns = int(round(setpoint_timeout_s * 1e9))
+        self.max_speed = max_speed
+        self.setpoint = None   # (stamp_ns, (2,) [m/s])
+        self.hold = None       # (2,) [m] position held while the setpoint is stale
+
+    def set(self, stamp_ns, velocity):
+        """Take a new setpoint stamped ``stamp_ns``; older than the current one is ignored."""
+        if self.setpoint is None or stamp_ns >= self.setpoint[0]:
+            self.setpoint = (int(stamp_ns), clip_speed(velocity, self.max_speed))
+
+    def target(self, stamp_ns, position_xy):
+        """Return the horizontal velocity target (2,) [m/s] for the state at ``stamp_ns``."""
+        if self.setpoint is not None and \
+                stamp_ns - self.setpoint[0] <= self.setpoint_timeout_ns:
+            self.hold = None
+            return self.setpoint[1]
+        if self.hold is None:
+            self.hold = np.array(position_xy[:2], dtype=float)
+        return clip_speed(HOLD_GAIN * (self.hold - position_xy[:2]), HOLD_MAX_SPEED)

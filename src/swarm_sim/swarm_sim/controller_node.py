@@ -1,0 +1,145 @@
+"""Per-drone controller node, generic over the policy (GNN or Boids baseline).
+
+Subscribes the drone's own ``odom`` (perceived perfectly) and the relay's ``observed_states`` and
+``observed_world``; on every controller tick (sim time a multiple of ``1 / ctrl_hz``) it asks the
+policy for a velocity setpoint and publishes ``cmd_vel`` (``geometry_msgs/TwistStamped``, world
+frame, stamped with the tick's sim time).
+
+In lockstep mode the tick waits until the observation stamped with the same sim time arrived, so
+the command depends only on that step's data; in realtime mode the latest observation is used.
+A policy is any object with ``command(own, others, others_mask, goal, obstacles, obstacle_radii)``
+over a leading batch axis (see :class:`boids_expert.boids.BoidsPolicy`,
+:class:`swarm_gnn_controller.policy.GnnPolicy`).
+"""
+
+import re
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.node import Node
+
+from swarm_msgs.msg import SwarmState, World
+from swarm_sim import qos
+from swarm_sim.control import clip_speed, policy_inputs
+from swarm_sim.conversions import MessageError, read_swarm_state, read_world
+from swarm_sim.params import ConfigError, declare, Param
+
+
+COMMON_PARAMS = [
+    Param('drone_id', -1, 'id of this drone; -1 takes it from the namespace /drone<i>', -1,
+          10_000),
+    Param('clock', 'lockstep', 'clock mode of the simulator', choices=('lockstep', 'realtime')),
+    Param('pid_hz', 40, 'PID rate [Hz] (the rate of odom)', 1, 10_000),
+    Param('ctrl_hz', 5, 'controller rate [Hz]; must divide pid_hz', 1, 1_000),
+    Param('max_speed', 1.5, 'clip of the commanded horizontal speed [m/s]; 0 disables', 0.0,
+          20.0),
+]
+
+
+def drone_id_from(node, configured):
+    """Return the drone id: ``configured`` if >= 0, else parsed from the namespace /drone<i>."""
+    if configured >= 0:
+        return configured
+    match = re.fullmatch(r'/drone(\d+)', node.get_namespace())
+    if not match:
+        raise ConfigError(f'cannot tell the drone id from namespace {node.get_namespace()!r}: '
+                          'run with -r __ns:=/drone<i> or -p drone_id:=<i>')
+    return int(match.group(1))
+
+
+def check_rates(pid_hz, ctrl_hz):
+    """Raise ConfigError unless ``ctrl_hz`` divides ``pid_hz``."""
+    if pid_hz % ctrl_hz:
+        raise ConfigError(f'ctrl_hz={ctrl_hz} does not divide pid_hz={pid_hz}: choose rates '
+                          'whose ratio is an integer (defaults 40 and 5)')
+
+
+def stamp_ns(stamp):
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class ControllerNode(Node):
+    """Base of the per-drone controllers; subclasses give ``PARAMS`` and ``make_policy``."""
+
+    PARAMS = COMMON_PARAMS
+
+    def __init__(self, name='controller', **kwargs):
+        super().__init__(name, **kwargs)
+        cfg = declare(self, self.PARAMS)
+        check_rates(cfg['pid_hz'], cfg['ctrl_hz'])
+        self.cfg = cfg
+        self.drone_id = drone_id_from(self, cfg['drone_id'])
+        self.lockstep = cfg['clock'] == 'lockstep'
+        self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
+        self.policy = self.make_policy(cfg)
+        self.rejected = 0
+        self.ticks = 0
+        self._own = None            # (stamp_ns, (4,) x, y, vx, vy)
+        self._pending = None        # stamp_ns of the tick waiting for its observation
+        self._states = None         # (stamp_ns, SwarmStateArrays)
+        self._world = None          # (stamp_ns, WorldArrays)
+        self._last_cmd = None       # (stamp_ns, TwistStamped)
+        state_qos = qos.state_qos(cfg['clock'])
+        self.create_subscription(Odometry, 'odom', self._on_odom, state_qos)
+        self.create_subscription(SwarmState, 'observed_states', self._on_states, state_qos)
+        self.create_subscription(World, 'observed_world', self._on_world, state_qos)
+        self.cmd_pub = self.create_publisher(TwistStamped, 'cmd_vel', qos.COMMAND)
+
+    def make_policy(self, cfg):
+        """Return the policy object; implemented by the concrete controller nodes."""
+        raise NotImplementedError
+
+    def _on_odom(self, msg):
+        t = stamp_ns(msg.header.stamp)
+        own = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y,
+                        msg.twist.twist.linear.x, msg.twist.twist.linear.y])
+        if not np.all(np.isfinite(own)):
+            self.rejected += 1
+            return
+        self._own = (t, own)
+        if t % self.tick_ns:
+            return
+        if self._last_cmd is not None and self._last_cmd[0] == t:
+            self.cmd_pub.publish(self._last_cmd[1])  # the simulator re-sent this step
+            return
+        self._pending = t
+        self._try_act()
+
+    def _on_states(self, msg):
+        try:
+            self._states = (stamp_ns(msg.header.stamp), read_swarm_state(msg))
+        except MessageError:
+            self.rejected += 1
+            return
+        self._try_act()
+
+    def _on_world(self, msg):
+        try:
+            self._world = (stamp_ns(msg.header.stamp), read_world(msg))
+        except MessageError:
+            self.rejected += 1
+            return
+        self._try_act()
+
+    def _try_act(self):
+        t = self._pending
+        if t is None or self._states is None or self._world is None:
+            return
+        if self.lockstep and (self._states[0] != t or self._world[0] != t):
+            return
+        self._pending = None
+        states, world = self._states[1], self._world[1]
+        velocity = self.policy.command(**policy_inputs(
+            self.drone_id, self._own[1], states.ids, states.position, states.velocity,
+            world.goal, world.obstacle_centres, world.obstacle_radii))[0]
+        velocity = clip_speed(velocity, self.cfg['max_speed'])
+        msg = TwistStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+        msg.header.frame_id = 'world'
+        msg.twist.linear.x, msg.twist.linear.y = float(velocity[0]), float(velocity[1])
+        self.cmd_pub.publish(msg)
+        self._last_cmd = (t, msg)
+        self.ticks += 1
+

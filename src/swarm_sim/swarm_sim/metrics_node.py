@@ -1,0 +1,108 @@
+"""Metrics node: the thesis's reward (Eq. 4.1 / 4.2) and collision counts, live on a topic.
+
+Subscribes ``/swarm/states``, ``/swarm/world`` and ``/swarm/events``; publishes
+``/swarm/metrics`` (``swarm_msgs/SwarmMetrics``) for every state, with the reward scored at
+``reward_hz`` (config/reward.yaml) and collisions taken from the simulator's contact events.
+A new episode (``EPISODE_START``) starts the sums again.
+"""
+
+import numpy as np
+from rclpy.node import Node
+
+from swarm_msgs.msg import SwarmEvent, SwarmMetrics, SwarmState, World
+from swarm_sim import qos
+from swarm_sim.conversions import (
+    MessageError,
+    read_swarm_state,
+    read_world,
+    stamp_to_seconds,
+    to_float64_array,
+    to_int32_array,
+)
+from swarm_sim.node_main import run_node
+from swarm_sim.params import ConfigError, declare, Param
+from swarm_sim.resources import reward_config_path
+from swarm_sim.reward import EpisodeMetrics, RewardParams
+
+
+COLLISIONS = (SwarmEvent.COLLISION_DRONE_DRONE, SwarmEvent.COLLISION_DRONE_OBSTACLE,
+              SwarmEvent.COLLISION_GROUND)
+
+
+class MetricsNode(Node):
+    """Scores the swarm with the thesis's reward and publishes /swarm/metrics."""
+
+    PARAMS = [
+        Param('reward_config', '', 'reward constants YAML; empty: the installed reward.yaml'),
+        Param('clock', 'lockstep', 'clock mode of the simulator',
+              choices=('lockstep', 'realtime')),
+        Param('pid_hz', 40, 'rate of /swarm/states [Hz]', 1, 10_000),
+    ]
+
+    def __init__(self, **kwargs):
+        super().__init__('metrics', **kwargs)
+        cfg = declare(self, self.PARAMS)
+        try:
+            self.reward = RewardParams.from_yaml(cfg['reward_config'] or reward_config_path())
+        except (OSError, ValueError) as error:
+            raise ConfigError(f'reward constants: {error}') from None
+        self.score_every = max(1, round(cfg['pid_hz'] / self.reward.reward_hz))
+        self.metrics = None
+        self._world = None
+        self.pub = self.create_publisher(SwarmMetrics, '/swarm/metrics', qos.EVENTS)
+        state_qos = qos.state_qos(cfg['clock'])
+        self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
+        self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
+        self.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
+        self._last_step = -1
+
+    def _on_world(self, msg):
+        try:
+            self._world = read_world(msg)
+        except MessageError:
+            return
+        self.metrics = None
+
+    def _on_event(self, msg):
+        if msg.kind == SwarmEvent.EPISODE_START:
+            self.metrics, self._last_step = None, -1
+        elif msg.kind in COLLISIONS and self.metrics is not None:
+            other = msg.other_id if msg.kind == SwarmEvent.COLLISION_DRONE_DRONE else None
+            self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id, other)
+
+    def _on_states(self, msg):
+        if self._world is None or msg.step <= self._last_step:
+            return
+        try:
+            state = read_swarm_state(msg)
+        except MessageError:
+            return
+        world = self._world
+        if self.metrics is None:
+            self.metrics = EpisodeMetrics(self.reward, state.ids, world.goal,
+                                          world.goal_tolerance, world.obstacle_centres,
+                                          world.obstacle_radii)
+        self._last_step = msg.step
+        self.metrics.add_state(state.time, state.position,
+                               score=msg.step % self.score_every == 0)
+        m = self.metrics
+        cumulative = np.array([m.drones[int(i)].reward for i in state.ids])
+        out = SwarmMetrics(step=msg.step, episode_reward=m.episode_reward,
+                           drones_at_goal=m.drones_at_goal(), collisions=m.collisions,
+                           min_pair_distance=m.min_pair_distance,
+                           min_obstacle_clearance=m.min_obstacle_clearance)
+        out.header.stamp = msg.header.stamp
+        out.ids = to_int32_array(state.ids)
+        out.reward = to_float64_array(m.last_reward)
+        out.cumulative_reward = to_float64_array(cumulative)
+        out.goal_distance = to_float64_array(m.goal_distance)
+        self.pub.publish(out)
+
+
+def main(args=None):
+    """Entry point of ``ros2 run swarm_sim metrics_node``."""
+    return run_node(MetricsNode, args, prog='swarm_sim metrics_node')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

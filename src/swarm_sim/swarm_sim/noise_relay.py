@@ -1,0 +1,135 @@
+"""Noise relay node: the channel between the truth and what one drone perceives.
+
+Republishes ``/swarm/states`` and ``/swarm/world`` as the drone's ``observed_states`` and
+``observed_world`` through a :class:`swarm_sim.noise.NoiseChannel` of its own (independent noise
+per receiving drone, seeded by ``seed`` and the drone id). It publishes on controller ticks only
+(``publish_hz``, default the controller's 5 Hz): nothing else reads these topics, and one noise
+draw per decision is the thesis's model. The noise parameters change at run time::
+
+    ros2 param set /drone1/noise_relay position_sigma 0.5      # on a ROS install
+    ros2 run swarm_sim inject --drone 1 --position-sigma 0.5   # the project's own client
+
+With every sigma, the dropout and the delay at zero it is an exact pass-through.
+"""
+
+from dataclasses import replace
+
+from rclpy.node import Node
+
+from swarm_msgs.msg import SwarmState, World
+from swarm_sim import qos
+from swarm_sim.controller_node import check_rates, drone_id_from, stamp_ns
+from swarm_sim.conversions import (
+    fill_swarm_state,
+    fill_world,
+    MessageError,
+    read_swarm_state,
+    read_world,
+)
+from swarm_sim.node_main import run_node
+from swarm_sim.noise import MODELS, NoiseChannel, NoiseParams
+from swarm_sim.params import ConfigError, declare, Param, validating_callback
+
+
+NOISE_PARAMS = [
+    Param('position_sigma', 0.0, "noise on the other drones' positions [m]", 0.0, 100.0,
+          read_only=False),
+    Param('velocity_sigma', 0.0, "noise on the other drones' velocities [m/s]", 0.0, 100.0,
+          read_only=False),
+    Param('goal_sigma', 0.0, 'noise on the goal position [m]', 0.0, 100.0, read_only=False),
+    Param('obstacle_sigma', 0.0, 'noise on the obstacle centres [m]', 0.0, 100.0,
+          read_only=False),
+    Param('model', 'gaussian',
+          "'gaussian': x + N(0, sigma^2); 'uniform': x * (1 + U(-sigma, sigma)) (thesis code)",
+          choices=MODELS, read_only=False),
+    Param('dropout', 0.0, "probability that a drone's observation is not refreshed", 0.0, 1.0,
+          read_only=False),
+    Param('delay_steps', 0, 'publications between observation and delivery', 0, 1000,
+          read_only=False),
+]
+
+
+class NoiseRelayNode(Node):
+    """Republishes the true swarm state and world as one drone's noisy, delayed, lossy view."""
+
+    PARAMS = [
+        Param('drone_id', -1, 'receiving drone; -1 takes it from the namespace /drone<i>', -1,
+              10_000),
+        Param('seed', 0, 'seed of the noise (combined with the drone id)', 0, 2**31 - 1),
+        Param('clock', 'lockstep', 'clock mode of the simulator',
+              choices=('lockstep', 'realtime')),
+        Param('pid_hz', 40, 'rate of /swarm/states [Hz]', 1, 10_000),
+        Param('publish_hz', 5, 'publication rate [Hz] (the controller rate); divides pid_hz', 1,
+              1_000),
+        *NOISE_PARAMS,
+    ]
+
+    def __init__(self, **kwargs):
+        super().__init__('noise_relay', **kwargs)
+        cfg = declare(self, self.PARAMS)
+        check_rates(cfg['pid_hz'], cfg['publish_hz'])
+        self.drone_id = drone_id_from(self, cfg['drone_id'])
+        try:
+            params = NoiseParams(**{p.name: cfg[p.name] for p in NOISE_PARAMS})
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
+        self.channel = NoiseChannel(params, cfg['seed'], self.drone_id)
+        self.tick_ns = 1_000_000_000 // cfg['publish_hz']
+        self.rejected = 0
+        self._world = None
+        self._last = None   # (step, states msg, world msg) of the latest publication
+        state_qos = qos.state_qos(cfg['clock'])
+        self.states_pub = self.create_publisher(SwarmState, 'observed_states', state_qos)
+        self.world_pub = self.create_publisher(World, 'observed_world', state_qos)
+        self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
+        self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
+        self.add_on_set_parameters_callback(
+            validating_callback(NOISE_PARAMS, self._apply_noise_changes))
+
+    def _apply_noise_changes(self, changes):
+        self.channel.update(**changes)
+        self.get_logger().info(f'noise changed: {changes}')
+
+    def _on_world(self, msg):
+        try:
+            self._world = read_world(msg)
+        except MessageError as error:
+            self.rejected += 1
+            self.get_logger().warning(f'rejected /swarm/world: {error}',
+                                      throttle_duration_sec=5.0)
+
+    def _on_states(self, msg):
+        if self._world is None or stamp_ns(msg.header.stamp) % self.tick_ns:
+            return
+        if self._last is not None and self._last[0] == msg.step:
+            self.world_pub.publish(self._last[2])   # the simulator re-sent this step
+            self.states_pub.publish(self._last[1])
+            return
+        try:
+            truth = read_swarm_state(msg)
+        except MessageError as error:
+            self.rejected += 1
+            self.get_logger().warning(f'rejected /swarm/states: {error}',
+                                      throttle_duration_sec=5.0)
+            return
+        world = self._world
+        obs = self.channel.observe(truth.ids, truth.position, truth.velocity, world.goal,
+                                   world.obstacle_centres)
+        observed_world = fill_world(World(), truth.time, replace(
+            world, goal=obs.goal, obstacle_centres=obs.obstacle_centres))
+        observed = fill_swarm_state(SwarmState(), truth.step, truth.time, truth.ids,
+                                    obs.position, obs.velocity, truth.flags)
+        observed.header.stamp = msg.header.stamp
+        observed_world.header.stamp = msg.header.stamp
+        self.world_pub.publish(observed_world)
+        self.states_pub.publish(observed)
+        self._last = (msg.step, observed, observed_world)
+
+
+def main(args=None):
+    """Entry point of ``ros2 run swarm_sim noise_relay``."""
+    return run_node(NoiseRelayNode, args, prog='swarm_sim noise_relay')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,154 @@
+"""Per-drone PID node: own ``odom`` + ``cmd_vel`` -> ``motor_rpm``, at the PID rate.
+
+A thin adapter over :class:`swarm_sim.pid.VelocityPid` for one drone (run one per namespace,
+``ros2 run swarm_sim pid_node --ros-args -r __ns:=/drone0``). Every ``odom`` yields one
+``MotorCommand`` stamped with that state's sim time and step. The horizontal velocity setpoint
+comes from ``cmd_vel``; the altitude is held at the world's flight altitude; the yaw is held.
+
+In lockstep mode, on controller ticks the PID waits for the ``cmd_vel`` stamped with the tick
+(at most ``cmd_wait_timeout_s`` of wall time, and not at all while ``cmd_vel`` has no publisher).
+
+Failsafes: a setpoint older than ``setpoint_timeout_s`` of sim time means hover in place (hold
+the position where the failsafe engaged); a non-finite setpoint, one faster than
+``reject_speed`` or one stamped in the future is rejected, counted and logged (rate-limited),
+never applied; the applied speed is clamped to ``max_speed``.
+"""
+
+import time
+from types import SimpleNamespace
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from swarm_msgs.msg import MotorCommand, World
+from swarm_sim import qos
+from swarm_sim.control import SetpointGuard
+from swarm_sim.controller_node import check_rates, drone_id_from, stamp_ns
+from swarm_sim.node_main import run_node
+from swarm_sim.params import declare, Param
+from swarm_sim.pid import VelocityPid
+
+
+class PidNode(Node):
+    """Velocity-tracking DSL PID of one Crazyflie: odom + cmd_vel -> motor_rpm."""
+
+    PARAMS = [
+        Param('drone_id', -1, 'id of this drone; -1 takes it from the namespace /drone<i>', -1,
+              10_000),
+        Param('clock', 'lockstep', 'clock mode of the simulator',
+              choices=('lockstep', 'realtime')),
+        Param('pid_hz', 40, 'PID rate [Hz] (the rate of odom)', 1, 10_000),
+        Param('ctrl_hz', 5, 'controller rate [Hz]; must divide pid_hz', 1, 1_000),
+        Param('altitude', 0.0, "altitude to hold [m]; 0 takes the world's flight altitude",
+              0.0, 100.0),
+        Param('max_speed', 2.0, 'clamp of the applied horizontal speed setpoint [m/s]', 0.0,
+              20.0),
+        Param('reject_speed', 20.0, 'setpoints faster than this are rejected as absurd [m/s]',
+              0.0, 1000.0),
+        Param('setpoint_timeout_s', 0.5,
+              'a setpoint older than this means hover in place [s sim time]', 0.0, 1e6),
+        Param('cmd_wait_timeout_s', 1.0,
+              "lockstep: longest wait for a tick's cmd_vel [s wall]", 0.0, 600.0),
+    ]
+
+    def __init__(self, **kwargs):
+        super().__init__('pid', **kwargs)
+        cfg = declare(self, self.PARAMS)
+        check_rates(cfg['pid_hz'], cfg['ctrl_hz'])
+        self.cfg = cfg
+        self.drone_id = drone_id_from(self, cfg['drone_id'])
+        self.lockstep = cfg['clock'] == 'lockstep'
+        self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
+        self.pid = VelocityPid(1, pid_hz=cfg['pid_hz'])
+        self.altitude = cfg['altitude'] or None
+        self.rejected = 0
+        self.late = 0
+        self.guard = SetpointGuard(cfg['setpoint_timeout_s'], cfg['max_speed'])
+        self._pending = None        # (stamp_ns, step, state) waiting for its tick's cmd_vel
+        self._pending_since = 0.0
+        self._last = None           # (stamp_ns, MotorCommand) of the latest odom answered
+        self._controller_live = True
+        self._live_checked = 0.0
+        state_qos = qos.state_qos(cfg['clock'])
+        self.rpm_pub = self.create_publisher(MotorCommand, 'motor_rpm', qos.COMMAND)
+        self.create_subscription(Odometry, 'odom', self._on_odom, state_qos)
+        self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
+        self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
+        if self.lockstep:
+            self.create_timer(0.05, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_world(self, msg):
+        if not self.cfg['altitude'] and np.isfinite(msg.altitude) and msg.altitude > 0:
+            self.altitude = float(msg.altitude)
+
+    def _on_cmd(self, msg):
+        t = stamp_ns(msg.header.stamp)
+        v = np.array([msg.twist.linear.x, msg.twist.linear.y])
+        newest = self._last[0] if self._last else 0
+        if self._pending:
+            newest = max(newest, self._pending[0])
+        if not np.all(np.isfinite(v)) or np.hypot(*v) > self.cfg['reject_speed'] or \
+                t > newest + self.tick_ns:
+            self.rejected += 1
+            self.get_logger().warning(
+                f'rejected cmd_vel ({v.tolist()} m/s at {t * 1e-9:.3f} s); rejected so far: '
+                f'{self.rejected}', throttle_duration_sec=2.0)
+            return
+        self.guard.set(t, v)
+        if self._pending is not None and self._pending[0] == t:
+            self._answer(*self._pending)
+
+    def _on_odom(self, msg):
+        t = stamp_ns(msg.header.stamp)
+        if self._last is not None and self._last[0] == t:
+            self.rpm_pub.publish(self._last[1])   # the simulator re-sent this step
+            return
+        p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
+        state = SimpleNamespace(position=np.array([[p.x, p.y, p.z]]),
+                                quaternion=np.array([[q.x, q.y, q.z, q.w]]),
+                                velocity=np.array([[v.x, v.y, v.z]]))
+        step = round(t * self.cfg['pid_hz'] / 1e9)
+        waiting = (self.lockstep and t % self.tick_ns == 0 and self._controller_live
+                   and (self.guard.setpoint is None or self.guard.setpoint[0] != t))
+        if waiting:
+            self._pending, self._pending_since = (t, step, state), time.monotonic()
+            return
+        self._answer(t, step, state)
+
+    def _on_timer(self):
+        now = time.monotonic()
+        if now - self._live_checked > 0.2:
+            self._controller_live = self.count_publishers(
+                self.resolve_topic_name('cmd_vel')) > 0
+            self._live_checked = now
+        if self._pending is None:
+            return
+        if not self._controller_live or now - self._pending_since > \
+                self.cfg['cmd_wait_timeout_s']:
+            self.late += 1
+            self._answer(*self._pending)
+
+    def _answer(self, t, step, state):
+        self._pending = None
+        target = self.guard.target(t, state.position[0, :2])
+        altitude = self.altitude if self.altitude is not None else float(state.position[0, 2])
+        if self.altitude is None:
+            self.altitude = altitude
+        rpm = self.pid.compute(state, target[None], altitude)
+        msg = MotorCommand(step=step, drone_id=self.drone_id)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+        msg.rpm = rpm[0]
+        self.rpm_pub.publish(msg)
+        self._last = (t, msg)
+
+
+def main(args=None):
+    """Entry point of ``ros2 run swarm_sim pid_node``."""
+    return run_node(PidNode, args, prog='swarm_sim pid_node')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

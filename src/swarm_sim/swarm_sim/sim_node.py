@@ -1,0 +1,307 @@
+"""ROS 2 node of the PyBullet swarm simulator: owns time, publishes the truth, takes rotor speeds.
+
+A thin adapter over :class:`swarm_sim.physics.SwarmPhysics`. Per PID period (default 40 Hz, six
+240 Hz physics steps) it publishes ``/clock``, ``/drone<i>/odom``, ``/swarm/states`` and the
+period's ``/swarm/events``; ``/swarm/world`` is latched. It consumes ``/drone<i>/motor_rpm`` and
+serves ``/swarm/reset``.
+
+Clock modes (DESIGN.md "Time and lockstep"):
+
+- ``lockstep``: the state of step k is published, then the node waits until every live drone's
+  ``MotorCommand`` for step k arrived, applies them and advances. A drone is live while its
+  ``motor_rpm`` topic has a publisher. When no command arrives within ``resend_s`` the state is
+  published again (reliable topics drop what is sent before a subscriber matched); after
+  ``lockstep_timeout_s`` the step advances anyway and the missing drones count late inputs.
+- ``realtime``: a wall-clock timer advances one PID period per tick with the latest commands.
+
+In both modes a drone whose last command is older than ``motor_timeout_s`` of sim time gets its
+rotors stopped (a dead flight stack does not hover).
+"""
+
+import time
+
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from swarm_msgs.msg import MotorCommand, SwarmEvent, SwarmState, World
+from swarm_msgs.srv import ResetEpisode
+from swarm_sim import qos
+from swarm_sim.conversions import fill_swarm_state, fill_world, seconds_to_stamp
+from swarm_sim.node_main import run_node
+from swarm_sim.params import ConfigError, declare, Param
+from swarm_sim.physics import DRONE_DRONE, DRONE_GROUND, SwarmPhysics
+from swarm_sim.resources import scenario_path
+from swarm_sim.scenario import load_scenario, MAX_DRONES
+from swarm_sim.world import world_arrays
+
+
+_EVENT_KIND = {
+    DRONE_DRONE: SwarmEvent.COLLISION_DRONE_DRONE,
+    DRONE_GROUND: SwarmEvent.COLLISION_GROUND,
+}
+
+
+def load_node_scenario(name_or_path, n_drones=0, clock='', seed=-1, duration_s=0.0,
+                       lockstep_timeout_s=0.0):
+    """Load a scenario by name or path with the overrides nodes and tools accept.
+
+    Zero, empty or negative values keep the file's setting. Raises ConfigError (one line).
+    """
+    overrides = {}
+    if n_drones:
+        overrides['n_drones'] = int(n_drones)
+    if clock:
+        overrides['clock'] = clock
+    if seed >= 0:
+        overrides['seed'] = int(seed)
+    if duration_s > 0:
+        overrides['duration_s'] = float(duration_s)
+    if lockstep_timeout_s > 0:
+        overrides['lockstep_timeout_s'] = float(lockstep_timeout_s)
+    try:
+        return load_scenario(scenario_path(name_or_path), overrides)
+    except (FileNotFoundError, ValueError) as error:
+        raise ConfigError(str(error)) from None
+
+
+class SimNode(Node):
+    """PyBullet simulator of a Crazyflie 2.x swarm; publishes /clock and the true state."""
+
+    PARAMS = [
+        Param('scenario', 'deployment',
+              'scenario YAML: a file path, or the name of one installed with swarm_sim'),
+        Param('n_drones', 0, "number of drones; 0 keeps the scenario's", 0, MAX_DRONES),
+        Param('clock', '', "clock mode; empty keeps the scenario's",
+              choices=('', 'lockstep', 'realtime')),
+        Param('seed', -1, "episode seed; -1 keeps the scenario's", -1, 2**31 - 1),
+        Param('duration_s', 0.0, "episode length [s sim time]; 0 keeps the scenario's",
+              0.0, 1e6),
+        Param('lockstep_timeout_s', 0.0,
+              "lockstep: longest wait for a drone's command [s wall]; 0 keeps the scenario's",
+              0.0, 600.0),
+        Param('resend_s', 0.2,
+              'lockstep: re-publish the current state after this long without progress [s wall]',
+              0.01, 60.0),
+        Param('startup_timeout_s', 30.0,
+              "wait at most this long for every drone's PID to connect before step 0 [s wall]",
+              0.0, 600.0),
+        Param('motor_timeout_s', 0.5,
+              'stop the rotors of a drone whose last command is older than this [s sim time]',
+              0.0, 1e6),
+        Param('realtime_factor', 1.0, 'realtime: sim speed relative to the wall clock',
+              0.01, 100.0),
+        Param('gui', False, 'open the PyBullet GUI (needs a display)'),
+    ]
+
+    def __init__(self, **kwargs):
+        super().__init__('sim', **kwargs)
+        cfg = declare(self, self.PARAMS)
+        self.scenario = load_node_scenario(
+            cfg['scenario'], cfg['n_drones'], cfg['clock'], cfg['seed'], cfg['duration_s'],
+            cfg['lockstep_timeout_s'])
+        self.cfg = cfg
+        sc = self.scenario
+        self.lockstep = sc.clock == 'lockstep'
+        self.n = sc.n_drones
+        self.substeps = sc.physics_steps_per_pid
+        self.pid_period = 1.0 / sc.pid_hz
+        self.max_step = round(sc.duration_s * sc.pid_hz)
+        self.physics = SwarmPhysics.from_scenario(sc, gui=cfg['gui'])
+        self.world = world_arrays(sc)
+
+        state_qos = qos.state_qos(sc.clock)
+        self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
+        self.states_pub = self.create_publisher(SwarmState, '/swarm/states', state_qos)
+        self.world_pub = self.create_publisher(World, '/swarm/world', qos.LATCHED)
+        self.events_pub = self.create_publisher(SwarmEvent, '/swarm/events', qos.EVENTS)
+        self.odom_pubs = [self.create_publisher(Odometry, f'/drone{i}/odom', state_qos)
+                          for i in range(self.n)]
+        self.rpm_topics = [f'/drone{i}/motor_rpm' for i in range(self.n)]
+        for i, topic in enumerate(self.rpm_topics):
+            self.create_subscription(MotorCommand, topic,
+                                     lambda msg, i=i: self._on_rpm(i, msg), qos.COMMAND)
+        self.create_service(ResetEpisode, '/swarm/reset', self._on_reset)
+
+        self.ids = np.arange(self.n, dtype=np.int32)
+        self.late_inputs = np.zeros(self.n, dtype=np.int64)
+        self.rejected_inputs = 0
+        self.live = np.ones(self.n, dtype=bool)
+        self._odom_msgs = [Odometry() for _ in range(self.n)]
+        for i, msg in enumerate(self._odom_msgs):
+            msg.header.frame_id = 'world'
+            msg.child_frame_id = f'drone{i}'
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._reset_episode()
+        self._started = False
+        self._live_checked = 0.0
+        self._startup_deadline = time.monotonic() + cfg['startup_timeout_s']
+        period = self.pid_period / cfg['realtime_factor'] if not self.lockstep else 0.02
+        self._timer = self.create_timer(period, self._on_timer, clock=self._wall)
+        self.get_logger().info(
+            f'{sc.name}: {self.n} drones, {sc.clock}, {sc.physics_hz}/{sc.pid_hz}/{sc.ctrl_hz} '
+            f'Hz physics/PID/controller, {sc.duration_s:g} s')
+
+    # -- episode ----------------------------------------------------------------------------
+
+    def _reset_episode(self):
+        self.step = 0
+        self.physics.reset(seed=self.scenario.seed)
+        self.rpm = np.array(self.physics.rpm)
+        self.last_command_step = np.zeros(self.n, dtype=np.int64)
+        self.received = np.zeros(self.n, dtype=bool)
+        self.collided = np.zeros(self.n, dtype=bool)
+        self.at_goal = np.zeros(self.n, dtype=bool)
+        self.finished = False
+        self._step_started = time.monotonic()
+        self._last_publish = 0.0
+        world = fill_world(World(), 0.0, self.world)
+        self.world_pub.publish(world)
+
+    def _on_reset(self, request, response):
+        if request.n_drones not in (0, self.n) or request.scenario:
+            scenario = load_node_scenario(request.scenario or self.cfg['scenario'],
+                                          request.n_drones, self.scenario.clock)
+            if scenario.n_drones != self.n:
+                response.success = False
+                response.message = (f'cannot change the drone count from {self.n} to '
+                                    f'{scenario.n_drones} at run time; restart the simulator')
+                return response
+        if request.seed >= 0:
+            self.scenario = self.scenario.replace(seed=int(request.seed))
+        self._reset_episode()
+        self._event(SwarmEvent.EPISODE_START, detail=f'seed {self.scenario.seed}')
+        self._publish_state()
+        response.success, response.message, response.step = True, 'episode reset', 0
+        return response
+
+    # -- inputs -----------------------------------------------------------------------------
+
+    def _on_rpm(self, i, msg):
+        rpm = np.asarray(msg.rpm, dtype=float)
+        if msg.drone_id != i or not np.all(np.isfinite(rpm)) or msg.step > self.step:
+            self.rejected_inputs += 1
+            return
+        if self.lockstep and msg.step != self.step:
+            return  # a duplicate of an earlier step
+        self.rpm[i] = np.clip(rpm, 0.0, self.physics.params.max_rpm)
+        self.last_command_step[i] = msg.step
+        self.received[i] = True
+        if self.lockstep and self._started and not self.finished and self._all_received():
+            self._advance()
+
+    def _all_received(self):
+        return bool(np.all(self.received | ~self.live))
+
+    # -- time -------------------------------------------------------------------------------
+
+    def _on_timer(self):
+        if not self._started:
+            if self._ready() or time.monotonic() > self._startup_deadline:
+                self._started = True
+                self._step_started = time.monotonic()
+                self._event(SwarmEvent.EPISODE_START, detail=f'seed {self.scenario.seed}')
+                self._publish_state()
+            return
+        if self.finished:
+            return
+        if not self.lockstep:
+            self._advance()
+            return
+        now = time.monotonic()
+        if now - self._live_checked > 0.2:
+            # A drone whose PID is gone is not waited for (graph queries are not free).
+            self.live = np.array([self.count_publishers(t) > 0 for t in self.rpm_topics])
+            self._live_checked = now
+        if self._all_received():
+            self._advance()
+        elif now - self._step_started > self.scenario.lockstep_timeout_s:
+            self._advance()
+        elif now - self._last_publish > self.cfg['resend_s']:
+            self._publish_state()
+
+    def _ready(self):
+        return all(self.count_subscribers(f'/drone{i}/odom') > 0
+                   and self.count_publishers(t) > 0 for i, t in enumerate(self.rpm_topics))
+
+    def _advance(self):
+        missing = ~self.received & self.live if self.lockstep else \
+            self.last_command_step < self.step - 1
+        if self.step > 0 or not self.lockstep:
+            for i in np.flatnonzero(missing):
+                self.late_inputs[i] += 1
+                self._event(SwarmEvent.LATE_INPUT, int(i),
+                            detail=f'no motor command for step {self.step}')
+        stale = (self.step - self.last_command_step) * self.pid_period > \
+            self.cfg['motor_timeout_s']
+        rpm = np.where(stale[:, None], 0.0, self.rpm)
+        events = self.physics.step(rpm, self.substeps)
+        self.step += 1
+        self.received[:] = False
+        self._step_started = time.monotonic()
+        for contact in events:
+            kind = _EVENT_KIND.get(contact.kind, SwarmEvent.COLLISION_DRONE_OBSTACLE)
+            self.collided[contact.a] = True
+            if contact.kind == DRONE_DRONE:
+                self.collided[contact.b] = True
+            self._event(kind, contact.a, contact.b, detail=contact.kind)
+        self._publish_state()
+        if self.step >= self.max_step:
+            self.finished = True
+            self._event(SwarmEvent.EPISODE_END,
+                        detail=f'time limit {self.scenario.duration_s:g} s; late inputs '
+                               f'{int(self.late_inputs.sum())}')
+
+    # -- outputs ----------------------------------------------------------------------------
+
+    def _event(self, kind, drone_id=-1, other_id=-1, detail=''):
+        msg = SwarmEvent(step=self.step, kind=kind, drone_id=int(drone_id),
+                         other_id=int(other_id), detail=detail)
+        seconds_to_stamp(msg.header.stamp, self.step * self.pid_period)
+        self.events_pub.publish(msg)
+
+    def _publish_state(self):
+        state = self.physics.state()
+        t = self.step * self.pid_period
+        planar = np.linalg.norm(state.position[:, :2] - self.world.goal[:2], axis=1)
+        newly = (planar <= self.scenario.goal_tolerance) & ~self.at_goal
+        self.at_goal |= planar <= self.scenario.goal_tolerance
+        for i in np.flatnonzero(newly):
+            self._event(SwarmEvent.GOAL_REACHED, int(i), detail=f'{planar[i]:.3f} m')
+        clock = ClockMsg()
+        seconds_to_stamp(clock.clock, t)
+        self.clock_pub.publish(clock)
+        flags = (SwarmState.FLAG_ALIVE * self.live.astype(np.uint8)
+                 | SwarmState.FLAG_COLLIDED * self.collided.astype(np.uint8)
+                 | SwarmState.FLAG_AT_GOAL * self.at_goal.astype(np.uint8))
+        msg = fill_swarm_state(SwarmState(), self.step, t, self.ids, state.position,
+                               state.velocity, flags, state.quaternion)
+        self.states_pub.publish(msg)
+        pos, quat, vel, ang = (a.tolist() for a in (state.position, state.quaternion,
+                                                    state.velocity, state.angular_velocity))
+        for i, odom in enumerate(self._odom_msgs):
+            odom.header.stamp = msg.header.stamp
+            p, q, v, w = odom.pose.pose.position, odom.pose.pose.orientation, \
+                odom.twist.twist.linear, odom.twist.twist.angular
+            p.x, p.y, p.z = pos[i]
+            q.x, q.y, q.z, q.w = quat[i]
+            v.x, v.y, v.z = vel[i]
+            w.x, w.y, w.z = ang[i]
+            self.odom_pubs[i].publish(odom)
+        self._last_publish = time.monotonic()
+
+    def destroy_node(self):
+        """Close the physics client with the node."""
+        self.physics.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Entry point of ``ros2 run swarm_sim sim_node``."""
+    return run_node(SimNode, args, prog='swarm_sim sim_node')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

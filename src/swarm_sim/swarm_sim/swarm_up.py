@@ -1,0 +1,345 @@
+"""``ros2 run swarm_sim swarm_up``: bring up the whole swarm for a scenario, fly one episode.
+
+Starts the simulator, the metrics node and, per drone, a noise relay, a controller and a PID,
+either one process per node (as on real drones) or composed in this process (``--compose``);
+shows live progress; ends at the episode's end, on Ctrl-C, or when the simulator dies; always
+stops every process it started; and writes the run folder (summary.json, states.npz,
+trajectory.png, and with ``--record`` an MCAP of every topic). ``--transport inproc`` flies the
+same episode with the same cores and no ROS.
+"""
+
+import argparse
+from dataclasses import asdict
+import json
+import math
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+
+from swarm_sim.bringup import (
+    ComposedGraph,
+    CONTROLLERS,
+    plan_graph,
+    policy_factory,
+    ProcessGraph,
+)
+from swarm_sim.noise import NoiseParams
+from swarm_sim.resources import reward_config_path, scenario_path
+from swarm_sim.reward import EpisodeMetrics, RewardParams
+from swarm_sim.run_output import prepare_output_dir, write_run_folder
+from swarm_sim.scenario import load_scenario, MAX_DRONES
+from swarm_sim.world import world_arrays
+
+
+class UsageError(Exception):
+    """Bad command line or configuration: one line for the user, exit status 2."""
+
+
+def build_parser():
+    """Return the command-line parser of swarm_up."""
+    parser = argparse.ArgumentParser(
+        prog='ros2 run swarm_sim swarm_up', description=__doc__.split('\n\n')[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--scenario', default='deployment',
+                        help='scenario YAML: a path, or the name of an installed one')
+    parser.add_argument('--output', default='results/run', help='run folder to write')
+    parser.add_argument('--drones', type=int, default=0,
+                        help=f"number of drones (1..{MAX_DRONES}); 0 keeps the scenario's")
+    parser.add_argument('--controller', choices=sorted(CONTROLLERS), default='gnn',
+                        help='controller on every drone')
+    parser.add_argument('--model', default=None,
+                        help='GNN checkpoint (name or path; default gnn_noise) or Boids preset '
+                             '(default: default)')
+    parser.add_argument('--noise', type=float, default=0.0,
+                        help='Gaussian sigma on what each drone perceives of the others, the '
+                             'goal and the obstacles [m, m/s]')
+    parser.add_argument('--seed', type=int, default=None, help="seed; default the scenario's")
+    parser.add_argument('--duration', type=float, default=None,
+                        help="episode length [s sim time]; default the scenario's")
+    parser.add_argument('--clock', choices=('lockstep', 'realtime'), default=None,
+                        help="clock mode; default the scenario's")
+    parser.add_argument('--transport', choices=('ros', 'inproc'), default='ros',
+                        help='ros: the ROS 2 graph; inproc: the same cores without ROS')
+    parser.add_argument('--compose', action='store_true',
+                        help='compose every node in this process instead of a process per node')
+    parser.add_argument('--record', action='store_true',
+                        help='record every topic to an MCAP file in the run folder')
+    parser.add_argument('--timeout', type=float, default=600.0,
+                        help='give up when the episode has not ended after this long [s wall]')
+    parser.add_argument('--quiet', action='store_true', help='no live progress')
+    return parser
+
+
+def _check_args(args):
+    if args.drones < 0 or args.drones > MAX_DRONES:
+        raise UsageError(f'--drones {args.drones}: give a count between 1 and {MAX_DRONES} '
+                         '(0 keeps the scenario)')
+    if not math.isfinite(args.noise) or args.noise < 0:
+        raise UsageError(f'--noise {args.noise}: a sigma must be a finite number >= 0')
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f'--duration {args.duration}: give a positive number of seconds')
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: give a seed >= 0')
+    if args.record and args.transport == 'inproc':
+        raise UsageError('--record needs --transport ros (there are no topics in-process)')
+    try:
+        path = scenario_path(args.scenario)
+        overrides = {}
+        if args.drones:
+            overrides['n_drones'] = args.drones
+        if args.clock:
+            overrides['clock'] = args.clock
+        if args.seed is not None:
+            overrides['seed'] = args.seed
+        if args.duration:
+            overrides['duration_s'] = args.duration
+        scenario = load_scenario(path, overrides)
+    except (FileNotFoundError, ValueError) as error:
+        raise UsageError(str(error)) from None
+    kind = CONTROLLERS[args.controller]
+    model = args.model or kind.default_model
+    try:
+        policy = policy_factory(args.controller)(model)
+    except Exception as error:  # noqa: BLE001 - each policy has its own error types
+        raise UsageError(f'--model {model}: {error}') from None
+    try:
+        prepare_output_dir(args.output)
+    except OSError as error:
+        raise UsageError(str(error)) from None
+    return path, scenario, model, policy
+
+
+def _summary_base(args, scenario, model, transport):
+    return {
+        'n_drones': scenario.n_drones, 'controller': args.controller, 'model': model,
+        'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
+        'composed': bool(args.compose) if transport == 'ros' else None,
+        'noise': asdict(NoiseParams.uniform_sigma(args.noise)), 'scenario': scenario.name,
+    }
+
+
+def run_inproc(args, scenario, model, policy, reward):
+    """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
+    from swarm_sim.episode import run_episode
+
+    result = run_episode(scenario, policy, NoiseParams.uniform_sigma(args.noise),
+                         reward=reward)
+    sim_time = float(result.t[-1])
+    summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
+               'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
+               'real_time_factor': sim_time / max(result.wall_time_s, 1e-9), 'late_inputs': 0,
+               'node_deaths': []}
+    return summary, result.t, result.position, result.velocity
+
+
+class Supervisor:
+    """The bring-up's own node: records every state, counts events, knows when it is over."""
+
+    def __init__(self, node, scenario, reward):
+        from swarm_msgs.msg import SwarmEvent, SwarmState
+        from swarm_sim import qos
+
+        self.node = node
+        self.scenario = scenario
+        world = world_arrays(scenario)
+        self.world = world
+        self.metrics = EpisodeMetrics(reward, range(scenario.n_drones), world.goal,
+                                      scenario.goal_tolerance, world.obstacle_centres,
+                                      world.obstacle_radii)
+        self.score_every = max(1, round(scenario.pid_hz / reward.reward_hz))
+        self.max_step = round(scenario.duration_s * scenario.pid_hz)
+        n = scenario.n_drones
+        self.position = np.full((self.max_step + 1, n, 3), np.nan)
+        self.velocity = np.full((self.max_step + 1, n, 3), np.nan)
+        self.last_step = -1
+        self.late_inputs = 0
+        self.ended = False
+        self.first_state_wall = None
+        self.events = SwarmEvent
+        node.create_subscription(SwarmState, '/swarm/states', self._on_states,
+                                 qos.state_qos(scenario.clock))
+        node.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
+
+    def _on_states(self, msg):
+        from swarm_sim.conversions import MessageError, read_swarm_state
+
+        if msg.step <= self.last_step or msg.step > self.max_step:
+            return
+        try:
+            state = read_swarm_state(msg)
+        except MessageError:
+            return
+        if self.first_state_wall is None:
+            self.first_state_wall = time.monotonic()
+        order = np.argsort(state.ids)
+        k = msg.step
+        self.position[k] = state.position[order]
+        self.velocity[k] = state.velocity[order]
+        self.last_step = k
+        self.metrics.add_state(state.time, state.position[order],
+                               score=k % self.score_every == 0)
+
+    def _on_event(self, msg):
+        from swarm_sim.conversions import stamp_to_seconds
+
+        kinds = self.events
+        if msg.kind in (kinds.COLLISION_DRONE_DRONE, kinds.COLLISION_DRONE_OBSTACLE,
+                        kinds.COLLISION_GROUND):
+            other = msg.other_id if msg.kind == kinds.COLLISION_DRONE_DRONE else None
+            self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id, other)
+        elif msg.kind == kinds.LATE_INPUT:
+            self.late_inputs += 1
+        elif msg.kind == kinds.EPISODE_END:
+            self.ended = True
+
+    @property
+    def done(self):
+        """True once the episode ended and its last state was recorded."""
+        return self.ended and self.last_step >= self.max_step
+
+
+def run_ros(args, scenario_file, scenario, model, reward):
+    """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    specs = plan_graph(scenario_file, scenario, args.controller, model,
+                       NoiseParams.uniform_sigma(args.noise), scenario.seed)
+    rclpy.init(args=['swarm_up'])
+    node = rclpy.create_node('swarm_up')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    supervisor = Supervisor(node, scenario, reward)
+    recorder = None
+    if args.record:
+        from swarm_sim.recorder import McapRecorder
+
+        recorder = McapRecorder(node, Path(args.output) / 'recording.mcap')
+    if args.compose:
+        graph = ComposedGraph(specs, executor)
+    else:
+        graph = ProcessGraph(specs, Path(args.output) / 'logs')
+    deaths, failure = [], None
+    progress = _Progress(scenario, quiet=args.quiet)
+    started = time.monotonic()
+    try:
+        graph.start()
+        progress.log(f'{len(specs)} nodes {"composed in one process" if args.compose else "in "}'
+                     f'{"" if args.compose else f"{len(specs)} processes"}; '
+                     f'{scenario.n_drones} drones, {args.controller} ({model}), '
+                     f'{scenario.clock}, noise {args.noise:g}')
+        while not supervisor.done:
+            executor.spin_once(timeout_sec=0.05)
+            for spec, code in graph.deaths():
+                deaths.append({'node': spec.label, 'exit_code': code,
+                               'sim_time_s': max(supervisor.last_step, 0) / scenario.pid_hz})
+                progress.log(f'warning: node {spec.label} died (exit code {code}) at sim time '
+                             f'{deaths[-1]["sim_time_s"]:.2f} s'
+                             + ('' if spec.drone_id is None else
+                                f'; drone {spec.drone_id} is on its failsafe, the others fly on'))
+                if spec.executable == 'sim_node':
+                    failure = f'the simulator ({spec.label}) died; see its log in ' \
+                              f'{Path(args.output) / "logs"}'
+            if failure:
+                break
+            if time.monotonic() - started > args.timeout:
+                failure = f'the episode did not end within --timeout {args.timeout:g} s'
+                break
+            progress.update(supervisor)
+    except KeyboardInterrupt:
+        failure = 'interrupted (Ctrl-C)'
+    finally:
+        progress.close()
+        graph.stop()
+        if recorder is not None:
+            recorder.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    k = supervisor.last_step
+    wall = time.monotonic() - (supervisor.first_state_wall or started)
+    sim_time = max(k, 0) / scenario.pid_hz
+    summary = {**_summary_base(args, scenario, model, 'ros'), **supervisor.metrics.summary(),
+               'sim_time_s': sim_time, 'wall_time_s': wall,
+               'real_time_factor': sim_time / max(wall, 1e-9),
+               'late_inputs': supervisor.late_inputs, 'node_deaths': deaths,
+               'completed': failure is None}
+    t = np.arange(k + 1) / scenario.pid_hz
+    return summary, t, supervisor.position[:k + 1], supervisor.velocity[:k + 1], failure
+
+
+class _Progress:
+    """Live progress on stderr: sim time, real-time factor, drones at goal, collisions."""
+
+    def __init__(self, scenario, quiet=False):
+        self.quiet = quiet
+        self.scenario = scenario
+        self.bar = None
+        self.last = 0.0
+        if not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=round(scenario.duration_s, 3), unit='s sim', file=sys.stderr,
+                            bar_format='{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}'
+                                       '{postfix}]', mininterval=0.5)
+
+    def log(self, text):
+        if self.bar is not None:
+            self.bar.write(text, file=sys.stderr)
+        elif not self.quiet or text.startswith('warning'):
+            print(text, file=sys.stderr)
+
+    def update(self, supervisor):
+        now = time.monotonic()
+        if self.bar is None or now - self.last < 0.5 or supervisor.first_state_wall is None:
+            return
+        self.last = now
+        sim_time = max(supervisor.last_step, 0) / self.scenario.pid_hz
+        wall = now - supervisor.first_state_wall
+        m = supervisor.metrics
+        self.bar.n = round(sim_time, 3)
+        self.bar.set_postfix_str(f'{sim_time / max(wall, 1e-9):.1f}x real time, at goal '
+                                 f'{m.drones_at_goal()}/{len(m.ids)}, collisions '
+                                 f'{m.collisions}', refresh=True)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def main(argv=None):
+    """Entry point of ``ros2 run swarm_sim swarm_up``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        scenario_file, scenario, model, policy = _check_args(args)
+        reward = RewardParams.from_yaml(reward_config_path())
+    except (UsageError, ValueError, OSError) as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+    if args.transport == 'inproc':
+        summary, t, position, velocity = run_inproc(args, scenario, model, policy, reward)
+        failure = None
+    else:
+        del policy  # each controller node loads its own
+        summary, t, position, velocity, failure = run_ros(args, scenario_file, scenario, model,
+                                                          reward)
+    title = (f'{scenario.name}: {scenario.n_drones} drones, {args.controller} ({model}), '
+             f'noise {args.noise:g}, {summary["transport"]}')
+    files = write_run_folder(args.output, summary, t, position, velocity,
+                             world_arrays(scenario), title=title)
+    distances = summary['final_goal_distance_m']
+    print(json.dumps({k: summary[k] for k in (
+        'drones_at_goal', 'collisions', 'episode_reward', 'real_time_factor', 'late_inputs')}))
+    print(f'{summary["drones_at_goal"]}/{scenario.n_drones} drones at the goal '
+          f'(max distance {max(distances):.2f} m), {summary["collisions"]} collisions, reward '
+          f'{summary["episode_reward"]:.1f}, {summary["real_time_factor"]:.1f}x real time; '
+          f'run folder {files["summary"].parent} (plot: {files["plot"]})')
+    if failure:
+        print(f'error: {failure}; the run folder holds what was recorded', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
