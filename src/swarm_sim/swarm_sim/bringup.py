@@ -86,8 +86,11 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     seed = scenario.seed if seed is None else int(seed)
     clock = scenario.clock
     rates = (('clock', clock), ('pid_hz', scenario.pid_hz))
+    # Step 0 waits for the whole graph: each odom read by a PID and a controller, the states by
+    # every relay, the metrics node and the bring-up's recorder.
     sim_params = [('scenario', str(scenario_file)), ('n_drones', scenario.n_drones),
-                  ('clock', clock), ('seed', seed)]
+                  ('clock', clock), ('seed', seed), ('min_odom_subscribers', 2),
+                  ('min_state_subscribers', scenario.n_drones + 2)]
     if duration_s:
         sim_params.append(('duration_s', float(duration_s)))
     specs = [

@@ -1,5 +1,6 @@
 """The one node lifecycle of the stack (Jazzy idiom), with ``--help`` and clean error lines."""
 
+import os
 import sys
 
 import rclpy
@@ -27,17 +28,36 @@ def run_node(node_class, args=None, prog=None):
               '--ros-args -p NAME:=VALUE (see --help)', file=sys.stderr)
         return 2
     rclpy.init(args=argv)
-    node = None
+    node = executor = None
     try:
         node = node_class()
-        rclpy.spin(node)
+        executor = make_executor(os.environ.get('SWARM_EXECUTOR', 'events'))
+        executor.add_node(node)
+        # A loop of spin_once: EventsExecutor.spin() has been seen to stall here.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except ConfigError as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def make_executor(kind='events', context=None):
+    """Return an executor: 'events' (rclpy's EventsExecutor) or 'single' (SingleThreaded)."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f'unknown executor {kind!r}: use events or single')

@@ -70,12 +70,14 @@ class PidNode(Node):
         self._pending = None        # (stamp_ns, step, state) waiting for its tick's cmd_vel
         self._pending_since = 0.0
         self._last = None           # (stamp_ns, MotorCommand) of the latest odom answered
-        self._controller_live = True
+        self._controller_live = False
+        self._controller_seen = False
         self._live_checked = 0.0
         state_qos = qos.state_qos(cfg['clock'])
         self.rpm_pub = self.create_publisher(MotorCommand, 'motor_rpm', qos.COMMAND)
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos)
         self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
+        self._cmd_topic = self.resolve_topic_name('cmd_vel')
         self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
         if self.lockstep:
             self.create_timer(0.05, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -111,7 +113,10 @@ class PidNode(Node):
                                 quaternion=np.array([[q.x, q.y, q.z, q.w]]),
                                 velocity=np.array([[v.x, v.y, v.z]]))
         step = round(t * self.cfg['pid_hz'] / 1e9)
-        waiting = (self.lockstep and t % self.tick_ns == 0 and self._controller_live
+        # Wait for a live controller, and at start-up for one not discovered yet; a controller
+        # that was seen and is gone is not waited for (the failsafe takes over).
+        expect = self._controller_live or not self._controller_seen
+        waiting = (self.lockstep and t % self.tick_ns == 0 and expect
                    and (self.guard.setpoint is None or self.guard.setpoint[0] != t))
         if waiting:
             self._pending, self._pending_since = (t, step, state), time.monotonic()
@@ -121,13 +126,13 @@ class PidNode(Node):
     def _on_timer(self):
         now = time.monotonic()
         if now - self._live_checked > 0.2:
-            self._controller_live = self.count_publishers(
-                self.resolve_topic_name('cmd_vel')) > 0
+            self._controller_live = self.count_publishers(self._cmd_topic) > 0
+            self._controller_seen |= self._controller_live
             self._live_checked = now
         if self._pending is None:
             return
-        if not self._controller_live or now - self._pending_since > \
-                self.cfg['cmd_wait_timeout_s']:
+        gone = self._controller_seen and not self._controller_live
+        if gone or now - self._pending_since > self.cfg['cmd_wait_timeout_s']:
             self.late += 1
             self._answer(*self._pending)
 

@@ -88,6 +88,10 @@ class SimNode(Node):
         Param('startup_timeout_s', 30.0,
               "wait at most this long for every drone's PID to connect before step 0 [s wall]",
               0.0, 600.0),
+        Param('min_odom_subscribers', 1,
+              'start-up: wait until each /drone<i>/odom has this many subscribers', 0, 100),
+        Param('min_state_subscribers', 0,
+              'start-up: wait until /swarm/states has this many subscribers', 0, 100_000),
         Param('motor_timeout_s', 0.5,
               'stop the rotors of a drone whose last command is older than this [s sim time]',
               0.0, 1e6),
@@ -223,7 +227,9 @@ class SimNode(Node):
             self._publish_state()
 
     def _ready(self):
-        return all(self.count_subscribers(f'/drone{i}/odom') > 0
+        if self.count_subscribers('/swarm/states') < self.cfg['min_state_subscribers']:
+            return False
+        return all(self.count_subscribers(f'/drone{i}/odom') >= self.cfg['min_odom_subscribers']
                    and self.count_publishers(t) > 0 for i, t in enumerate(self.rpm_topics))
 
     def _advance(self):

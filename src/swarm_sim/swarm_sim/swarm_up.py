@@ -12,6 +12,7 @@ import argparse
 from dataclasses import asdict
 import json
 import math
+import os
 from pathlib import Path
 import sys
 import time
@@ -25,6 +26,7 @@ from swarm_sim.bringup import (
     policy_factory,
     ProcessGraph,
 )
+from swarm_sim.node_main import make_executor
 from swarm_sim.noise import NoiseParams
 from swarm_sim.resources import reward_config_path, scenario_path
 from swarm_sim.reward import EpisodeMetrics, RewardParams
@@ -68,6 +70,9 @@ def build_parser():
                         help='record every topic to an MCAP file in the run folder')
     parser.add_argument('--timeout', type=float, default=600.0,
                         help='give up when the episode has not ended after this long [s wall]')
+    parser.add_argument('--executor', choices=('events', 'single'), default='events',
+                        help="this process's executor: rclpy's EventsExecutor or the "
+                             'SingleThreadedExecutor')
     parser.add_argument('--quiet', action='store_true', help='no live progress')
     return parser
 
@@ -203,13 +208,12 @@ class Supervisor:
 def run_ros(args, scenario_file, scenario, model, reward):
     """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     specs = plan_graph(scenario_file, scenario, args.controller, model,
                        NoiseParams.uniform_sigma(args.noise), scenario.seed)
     rclpy.init(args=['swarm_up'])
     node = rclpy.create_node('swarm_up')
-    executor = SingleThreadedExecutor()
+    executor = make_executor(args.executor)
     executor.add_node(node)
     supervisor = Supervisor(node, scenario, reward)
     recorder = None
@@ -217,6 +221,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
         from swarm_sim.recorder import McapRecorder
 
         recorder = McapRecorder(node, Path(args.output) / 'recording.mcap')
+    os.environ['SWARM_EXECUTOR'] = args.executor   # the executor of every node process too
     if args.compose:
         graph = ComposedGraph(specs, executor)
     else:
