@@ -71,8 +71,7 @@ def _param_text(value):
     return str(value)
 
 
-def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
-               duration_s=None):
+def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``noise`` is a :class:`swarm_sim.noise.NoiseParams` for every relay; ``seed`` seeds the
@@ -89,10 +88,8 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     # Step 0 waits for the whole graph: each odom read by a PID and a controller, the states by
     # every relay, the metrics node and the bring-up's recorder.
     sim_params = [('scenario', str(scenario_file)), ('n_drones', scenario.n_drones),
-                  ('clock', clock), ('seed', seed), ('min_odom_subscribers', 2),
-                  ('min_state_subscribers', scenario.n_drones + 2)]
-    if duration_s:
-        sim_params.append(('duration_s', float(duration_s)))
+                  ('clock', clock), ('seed', seed), ('duration_s', float(scenario.duration_s)),
+                  ('min_odom_subscribers', 2), ('min_state_subscribers', scenario.n_drones + 2)]
     specs = [
         NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
         NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',
