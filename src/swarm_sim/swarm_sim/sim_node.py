@@ -233,13 +233,13 @@ class SimNode(Node):
                    and self.count_publishers(t) > 0 for i, t in enumerate(self.rpm_topics))
 
     def _advance(self):
-        missing = ~self.received & self.live if self.lockstep else \
-            self.last_command_step < self.step - 1
-        if self.step > 0 or not self.lockstep:
-            for i in np.flatnonzero(missing):
-                self.late_inputs[i] += 1
-                self._event(SwarmEvent.LATE_INPUT, int(i),
-                            detail=f'no motor command for step {self.step}')
+        # A drone whose command for this step is missing has a late input, whether the step
+        # waited for it (lockstep, live) or not (its PID is gone, or realtime).
+        missing = ~self.received if self.lockstep else self.last_command_step < self.step - 1
+        for i in np.flatnonzero(missing):
+            self.late_inputs[i] += 1
+            self._event(SwarmEvent.LATE_INPUT, int(i),
+                        detail=f'no motor command for step {self.step}')
         stale = (self.step - self.last_command_step) * self.pid_period > \
             self.cfg['motor_timeout_s']
         rpm = np.where(stale[:, None], 0.0, self.rpm)

@@ -1,0 +1,173 @@
+"""The simulator, PID and relay nodes over rclpy: lockstep, failsafes, events, bad input."""
+
+import subprocess
+import sys
+
+from geometry_msgs.msg import TwistStamped
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+
+from swarm_msgs.msg import SwarmEvent, SwarmState
+from swarm_sim import qos
+from swarm_sim.noise_relay import NoiseRelayNode
+from swarm_sim.params import ConfigError
+from swarm_sim.pid_node import PidNode
+from swarm_sim.sim_node import SimNode
+from swarm_sim.testing import spin_until
+
+
+def write_scenario(tmp_path, starts, duration=2.0, **extra):
+    lines = [f'n_drones: {len(starts)}', f'start_positions: {starts}', 'altitude: 0.5',
+             'goal: [3.0, 3.0]', f'duration_s: {duration}', 'clock: lockstep',
+             'lockstep_timeout_s: 0.3']
+    lines += [f'{k}: {v}' for k, v in extra.items()]
+    path = tmp_path / 'scenario.yaml'
+    path.write_text('\n'.join(lines) + '\n')
+    return str(path)
+
+
+THREE = [[-1.0, 1.0], [-1.0, 0.5], [-1.0, 0.0]]
+
+
+def fly(ros_context, executor, scenario, pid_ids=(0, 1, 2), kill_pid_at=None, setpoints=None):
+    """Compose a sim and PID nodes, fly to the end; return (sim, recorded states, events)."""
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value=scenario), Parameter('startup_timeout_s', value=2.0)])
+    pids = {i: PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
+        Parameter('cmd_wait_timeout_s', value=0.0)]) for i in pid_ids}
+    probe = rclpy.create_node('probe', context=ros_context)
+    states, events = {}, []
+    probe.create_subscription(SwarmState, '/swarm/states',
+                              lambda m: states.setdefault(m.step, np.array(m.positions)),
+                              qos.LOCKSTEP_STATE)
+    probe.create_subscription(SwarmEvent, '/swarm/events', events.append, qos.EVENTS)
+    publishers = {i: probe.create_publisher(TwistStamped, f'/drone{i}/cmd_vel', qos.COMMAND)
+                  for i in (setpoints or {})}
+    for node in (sim, *pids.values(), probe):
+        executor.add_node(node)
+
+    def step():
+        if kill_pid_at is not None and sim.step >= kill_pid_at[1] and kill_pid_at[0] in pids:
+            node = pids.pop(kill_pid_at[0])
+            executor.remove_node(node)
+            node.destroy_node()
+        for i, velocity in (setpoints or {}).items():
+            msg = TwistStamped()
+            t = sim.step * 25_000_000
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+            msg.twist.linear.x, msg.twist.linear.y = velocity
+            publishers[i].publish(msg)
+        return sim.finished
+
+    assert spin_until(executor, step, timeout_s=120.0)
+    spin_until(executor, lambda: False, timeout_s=0.2)
+    for node in (*pids.values(), probe):
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.remove_node(sim)
+    return sim, states, events
+
+
+def test_lockstep_hover_is_bit_identical_run_after_run(ros_context, executor, tmp_path):
+    scenario = write_scenario(tmp_path, THREE)
+    runs = []
+    for _ in range(2):
+        sim, states, _ = fly(ros_context, executor, scenario)
+        assert sorted(states) == list(range(81))
+        runs.append(np.array([states[k] for k in range(81)]).reshape(81, 3, 3))
+        assert sim.late_inputs.sum() == 0
+        sim.destroy_node()
+    np.testing.assert_array_equal(runs[0], runs[1])
+    np.testing.assert_allclose(runs[0][-1, :, 2], 0.5, atol=0.01)   # hovering at 0.5 m
+
+
+def test_killed_pid_is_reported_late_and_the_others_keep_flying(ros_context, executor,
+                                                               tmp_path):
+    scenario = write_scenario(tmp_path, THREE, duration=3.0)
+    sim, states, events = fly(ros_context, executor, scenario, kill_pid_at=(2, 40))
+    late = [e.drone_id for e in events if e.kind == SwarmEvent.LATE_INPUT]
+    assert set(late) == {2} and sim.late_inputs[2] >= 40
+    final = states[max(states)].reshape(3, 3)
+    np.testing.assert_allclose(final[:2, 2], 0.5, atol=0.01)     # the others hover on
+    assert final[2, 2] < 0.1                                      # rotors stopped: it fell
+    sim.destroy_node()
+
+
+def test_collisions_are_events_with_ids_once_per_contact(ros_context, executor, tmp_path):
+    scenario = write_scenario(tmp_path, [[0.0, 0.0], [0.6, 0.0]], duration=3.0)
+    sim, _, events = fly(ros_context, executor, scenario, pid_ids=(0, 1),
+                         setpoints={0: (0.5, 0.0), 1: (-0.5, 0.0)})
+    contacts = [(e.kind, e.drone_id, e.other_id) for e in events
+                if e.kind == SwarmEvent.COLLISION_DRONE_DRONE]
+    assert contacts == [(SwarmEvent.COLLISION_DRONE_DRONE, 0, 1)]
+    sim.destroy_node()
+
+
+def test_pid_rejects_absurd_setpoints_and_hovers_without_one(ros_context, executor, tmp_path):
+    scenario = write_scenario(tmp_path, [[0.0, 0.0]], duration=2.0)
+    sim, states, _ = fly(ros_context, executor, scenario, pid_ids=(0,),
+                         setpoints={0: (float('nan'), 0.0)})
+    final = states[max(states)].reshape(1, 3)
+    np.testing.assert_allclose(final[0], [0.0, 0.0, 0.5], atol=0.02)
+    sim.destroy_node()
+
+
+def test_relay_at_zero_noise_is_an_exact_pass_through_and_noise_is_per_receiver(
+        ros_context, executor, tmp_path):
+    scenario = write_scenario(tmp_path, THREE)
+    relays = [NoiseRelayNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
+        Parameter('position_sigma', value=0.2 * i)]) for i in range(2)]
+    probe = rclpy.create_node('relay_probe', context=ros_context)
+    seen = {0: {}, 1: {}}
+    for i in range(2):
+        probe.create_subscription(
+            SwarmState, f'/drone{i}/observed_states',
+            lambda m, i=i: seen[i].setdefault(m.step, np.array(m.positions)), qos.LOCKSTEP_STATE)
+    for node in (*relays, probe):
+        executor.add_node(node)
+    _, states, _ = fly(ros_context, executor, scenario)
+    assert sorted(seen[0]) == list(range(0, 81, 8))       # one publication per controller tick
+    for k, observed in seen[0].items():
+        np.testing.assert_array_equal(observed, states[k])
+    noisy = np.array([seen[1][k] - states[k] for k in seen[1]]).reshape(-1, 3, 3)
+    assert np.all(noisy[:, 1] == 0.0)                      # drone 1 sees itself exactly
+    assert noisy[:, [0, 2]].std() > 0.1
+    for node in (*relays, probe):
+        executor.remove_node(node)
+        node.destroy_node()
+
+
+def test_relay_rejects_invalid_noise_at_run_time(ros_context):
+    relay = NoiseRelayNode(context=ros_context, namespace='/drone3')
+    result = relay.set_parameters([Parameter('dropout', value=1.5)])[0]
+    assert not result.successful
+    assert relay.set_parameters([Parameter('dropout', value=0.25)])[0].successful
+    assert relay.channel.params.dropout == 0.25
+    relay.destroy_node()
+
+
+@pytest.mark.parametrize('starts, extra, message', [
+    ([[0.0, 0.0], [0.05, 0.0]], {}, 'start'),
+    (THREE, {'pid_hz': 48}, 'divide'),
+    (THREE, {'colour': 'red'}, 'colour'),
+])
+def test_bad_scenarios_are_config_errors(ros_context, tmp_path, starts, extra, message):
+    scenario = write_scenario(tmp_path, starts, **extra)
+    with pytest.raises(ConfigError, match=message):
+        SimNode(context=ros_context, parameter_overrides=[Parameter('scenario', value=scenario)])
+
+
+def test_sim_node_bad_scenario_is_one_line_and_exit_2(tmp_path):
+    result = subprocess.run(
+        [sys.executable, '-m', 'swarm_sim.sim_node', '--ros-args', '-p',
+         f'scenario:={tmp_path / "missing.yaml"}'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    errors = [line for line in result.stderr.splitlines() if line.startswith('error:')]
+    assert len(errors) == 1 and 'not found' in errors[0], result.stderr
+
+
+def test_pid_node_outside_a_drone_namespace_is_a_config_error(ros_context):
+    with pytest.raises(ConfigError, match='namespace'):
+        PidNode(context=ros_context)

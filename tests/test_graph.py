@@ -1,0 +1,200 @@
+"""The whole swarm through the real ROS 2 graph: bring-up, both controllers, faults, bad input.
+
+Each flight is the thesis's deployment scenario (5 drones, lockstep, 12 s) started with
+``ros2 run swarm_sim swarm_up`` exactly as a user would, in a subprocess.
+"""
+
+import json
+from pathlib import Path
+import shutil
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+
+GOAL = np.array([3.0, 3.0])
+
+
+def swarm_up(out, *args, timeout=600):
+    """Run swarm_up into ``out``; return (completed process, summary or None, states or None)."""
+    command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet',
+               '--output', str(out), *args]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
+    summary_path = Path(out) / 'summary.json'
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else None
+    states = dict(np.load(Path(out) / 'states.npz')) if summary else None
+    return result, summary, states
+
+
+def assert_reached_goal_safely(result, summary, states):
+    assert result.returncode == 0, result.stderr[-3000:]
+    final = states['position'][-1, :, :2]
+    assert np.linalg.norm(final.mean(axis=0) - GOAL) <= 0.3, final
+    assert np.all(np.linalg.norm(final - GOAL, axis=1) <= 0.75), final
+    assert summary['collisions'] == 0
+    assert summary['drones_at_goal'] == 5
+    assert summary['late_inputs'] == 0
+    assert states['position'].shape == (481, 5, 3)
+
+
+@pytest.fixture(scope='module')
+def flights(tmp_path_factory):
+    """The four flights of the acceptance: {gnn, boids} x {process per node, composed}."""
+    runs = {}
+    for controller in ('gnn', 'boids'):
+        for mode in ('processes', 'composed'):
+            out = tmp_path_factory.mktemp(f'{controller}_{mode}')
+            extra = ['--compose'] if mode == 'composed' else []
+            runs[controller, mode] = swarm_up(out, '--scenario', 'deployment', '--controller',
+                                              controller, *extra)
+    return runs
+
+
+@pytest.mark.parametrize('controller', ['gnn', 'boids'])
+@pytest.mark.parametrize('mode', ['processes', 'composed'])
+def test_swarm_reaches_the_goal_without_collisions(flights, controller, mode):
+    assert_reached_goal_safely(*flights[controller, mode])
+
+
+@pytest.mark.parametrize('controller', ['gnn', 'boids'])
+def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, controller,
+                                                                     tmp_path):
+    _, composed, composed_states = flights[controller, 'composed']
+    _, processes, process_states = flights[controller, 'processes']
+    result, inproc, inproc_states = swarm_up(tmp_path, '--controller', controller,
+                                             '--transport', 'inproc')
+    assert result.returncode == 0, result.stderr
+    # Bit-identical trajectories: same cores, same order of operations, lockstep timing.
+    np.testing.assert_array_equal(composed_states['position'], process_states['position'])
+    np.testing.assert_array_equal(composed_states['position'], inproc_states['position'])
+    assert composed['episode_reward'] == inproc['episode_reward'] == processes['episode_reward']
+
+
+def test_run_folder_has_the_documented_summary_keys(flights):
+    from swarm_sim.run_output import SUMMARY_KEYS
+
+    _, summary, _ = flights['gnn', 'composed']
+    assert set(SUMMARY_KEYS) <= set(summary)
+    assert summary['transport'] == 'ros' and summary['composed'] is True
+    assert len(summary['per_drone']) == 5 and len(summary['final_goal_distance_m']) == 5
+
+
+def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
+    out = tmp_path / 'run'
+    command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
+               str(out), '--controller', 'boids']
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    victim = 'boids_controller --ros-args -r __ns:=/drone4 '
+    try:
+        deadline = time.monotonic() + 120
+        killed = False
+        while time.monotonic() < deadline and not killed:
+            # Kill once the episode is under way: the run folder's log of the sim says so.
+            log = out / 'logs' / 'sim.log'
+            if log.exists() and 'drones' in log.read_text():
+                time.sleep(2.0)
+                killed = subprocess.run(['pkill', '-KILL', '-f', victim]).returncode == 0
+            time.sleep(0.1)
+        assert killed, 'the controller of drone 4 was never found to kill'
+        stdout, stderr = process.communicate(timeout=600)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, stderr
+    assert 'node /drone4/controller died' in stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    states = np.load(out / 'states.npz')['position']
+    assert [d['node'] for d in summary['node_deaths']] == ['/drone4/controller']
+    died_at = round(summary['node_deaths'][0]['sim_time_s'] * 40)
+    # Drone 4 holds position (PID failsafe) at its altitude from shortly after the death...
+    after = states[died_at + 40:, 4]
+    assert np.ptp(after[:, 0]) < 0.15 and np.ptp(after[:, 1]) < 0.15
+    assert np.all(np.abs(after[:, 2] - 0.5) < 0.05)
+    # ... while the other four reach the goal without collisions.
+    final = states[-1, :4, :2]
+    assert np.all(np.linalg.norm(final - GOAL, axis=1) <= 0.75)
+    assert summary['collisions'] == 0
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--scenario', 'no_such_scenario'], "scenario 'no_such_scenario' not found"),
+    (['--model', 'no_such_model'], 'no_such_model'),
+    (['--noise', '-0.5'], '--noise -0.5'),
+])
+def test_bad_input_is_one_line_and_starts_nothing(tmp_path, args, message):
+    out = tmp_path / 'run'
+    result, summary, _ = swarm_up(out, *args, timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('error:') and message in lines[0], \
+        result.stderr
+    assert summary is None and not (out / 'logs').exists()
+
+
+def test_injected_noise_changes_only_that_drones_view(ros_context):
+    """A relay's noise set at run time (through `inject`) changes its drone's view only."""
+    import rclpy
+
+    from swarm_msgs.msg import SwarmState
+    from swarm_sim import qos
+    from swarm_sim.bringup import ComposedGraph, plan_graph
+    from swarm_sim.node_main import make_executor
+    from swarm_sim.resources import scenario_path
+    from swarm_sim.scenario import load_scenario
+
+    path = scenario_path('deployment')
+    scenario = load_scenario(path, {'clock': 'realtime', 'duration_s': 60.0})
+    specs = plan_graph(path, scenario, 'boids')
+    executor = make_executor('single', context=ros_context)
+    graph = ComposedGraph(specs, executor, context=ros_context)
+    graph.start()
+    probe = rclpy.create_node('probe', context=ros_context)
+    executor.add_node(probe)
+    truth, seen = {}, {0: {}, 1: {}}
+    probe.create_subscription(SwarmState, '/swarm/states',
+                              lambda m: truth.__setitem__(m.step, np.array(m.positions)),
+                              qos.SENSOR_STATE)
+    for i in (0, 1):
+        probe.create_subscription(
+            SwarmState, f'/drone{i}/observed_states',
+            lambda m, i=i: seen[i].__setitem__(m.step, np.array(m.positions)), qos.SENSOR_STATE)
+    stop = threading.Event()
+    spinner = threading.Thread(target=lambda: [executor.spin_once(timeout_sec=0.05)
+                                               for _ in iter(stop.is_set, True)])
+    spinner.start()
+    try:
+        def error(i):
+            steps = [k for k in seen[i] if k in truth][-5:]
+            return max((np.abs(seen[i][k] - truth[k]).max() for k in steps), default=None)
+
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (error(0) is None or error(1) is None):
+            time.sleep(0.1)
+        assert error(0) == 0.0 and error(1) == 0.0   # exact pass-through before injection
+        result = subprocess.run([shutil.which('ros2'), 'run', 'swarm_sim', 'inject', '--drone',
+                                 '1', '--position-sigma', '0.5'], capture_output=True, text=True,
+                                timeout=60)
+        assert result.returncode == 0, result.stderr
+        for i in (0, 1):
+            seen[i].clear()
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (error(0) is None or error(1) is None):
+            time.sleep(0.1)
+        assert error(1) > 0.05, 'drone 1 should now see the others through noise'
+        assert error(0) == 0.0, "drone 0's view must not change"
+        relay = next(n for s, n in graph.nodes.items() if s.label == '/drone1/noise_relay')
+        assert relay.get_parameter('position_sigma').value == 0.5
+        bad = subprocess.run([shutil.which('ros2'), 'run', 'swarm_sim', 'inject', '--drone',
+                              '1', '--position-sigma', '-1'], capture_output=True, text=True,
+                             timeout=60)
+        assert bad.returncode == 1 and 'refused' in bad.stderr
+        assert relay.get_parameter('position_sigma').value == 0.5
+    finally:
+        stop.set()
+        spinner.join(timeout=10)
+        graph.stop()
+        probe.destroy_node()
