@@ -1,0 +1,419 @@
+"""
+Boids demonstration generator: random scenarios, batched simulation, ``.npz`` output.
+
+``ros2 run boids_expert generate --out demos.npz`` (or ``python -m boids_expert.generate``)
+writes the thesis's training set shape by default: 2048 trajectories of 35 states at 5 Hz,
+5 boids, 1 obstacle, 1 goal. Same seed and config, same bytes.
+"""
+
+import argparse
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+import math
+from pathlib import Path
+import sys
+from typing import Any, Optional
+
+import numpy as np
+
+from boids_expert import dataset
+from boids_expert.boids import BoidsParams, check_config_keys, read_yaml, step
+
+
+PRESETS = {'default': 'boids_default.yaml', 'thesis': 'boids_thesis.yaml'}
+DEFAULT_TRAJECTORIES = 2048
+DEFAULT_STEPS = 35
+DEFAULT_CHUNK = 2048
+
+_RANGES = ('goal_low', 'goal_high', 'altitude', 'start_distance', 'approach_angle_deg',
+           'initial_speed', 'obstacle_fraction', 'obstacle_offset', 'obstacle_radius')
+_NON_NEGATIVE_RANGES = ('altitude', 'start_distance', 'initial_speed', 'obstacle_fraction',
+                        'obstacle_radius')
+
+
+@dataclass(frozen=True)
+class SamplingParams:
+    """
+    Distribution of random initial conditions (lengths [m], speeds [m/s], angles [deg]).
+
+    A scenario: goal uniform in the box ``goal_low``..``goal_high`` (x, y); swarm centre at
+    ``start_distance`` from the goal, the swarm-to-goal direction at ``approach_angle_deg``
+    from +x; boids in random cells of a square grid of pitch ``formation_spacing`` (jittered,
+    never closer than ``formation_min_gap``, the grid randomly rotated), each with a random
+    horizontal velocity of magnitude in ``initial_speed``; obstacles at ``obstacle_fraction`` of
+    the way from swarm centre to goal, shifted sideways by ``obstacle_offset``, radius in
+    ``obstacle_radius``. In 3D the swarm centre and the goal get altitudes in ``altitude`` and
+    the obstacles sit on the line between them. Every range is ``[low, high]``, drawn uniformly.
+    """
+
+    dim: int
+    min_agents: int
+    max_agents: int
+    n_obstacles: int
+    goal_low: tuple
+    goal_high: tuple
+    altitude: tuple
+    start_distance: tuple
+    approach_angle_deg: tuple
+    formation_spacing: float
+    formation_min_gap: float
+    initial_speed: tuple
+    obstacle_fraction: tuple
+    obstacle_offset: tuple
+    obstacle_radius: tuple
+
+    def __post_init__(self):
+        def fail(name, message):
+            raise ValueError(f'sampling parameter {name!r} {message}')
+
+        for name in ('dim', 'min_agents', 'max_agents', 'n_obstacles'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                fail(name, f'must be an integer, got {value!r}')
+            if value < 0:
+                fail(name, f'must be >= 0, got {value}')
+            object.__setattr__(self, name, int(value))
+        if self.dim not in (2, 3):
+            fail('dim', f'must be 2 or 3, got {self.dim}')
+        if self.min_agents < 1:
+            fail('min_agents', f'must be >= 1, got {self.min_agents}')
+        if self.max_agents < self.min_agents:
+            fail('max_agents', f'({self.max_agents}) must be >= min_agents '
+                 f'({self.min_agents})')
+        for name in ('formation_spacing', 'formation_min_gap'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                fail(name, f'must be a number, got {value!r}')
+            if not math.isfinite(value) or value < 0:
+                fail(name, f'must be a finite number >= 0, got {value}')
+            object.__setattr__(self, name, float(value))
+        if not self.formation_min_gap < self.formation_spacing:
+            fail('formation_min_gap', f'({self.formation_min_gap}) must be smaller than '
+                 f'formation_spacing ({self.formation_spacing})')
+        for name in _RANGES:
+            value = getattr(self, name)
+            if (not isinstance(value, (list, tuple)) or len(value) != 2
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                               and math.isfinite(v) for v in value)):
+                fail(name, f'must be a list [low, high] of two finite numbers, got {value!r}')
+            low, high = float(value[0]), float(value[1])
+            if name in _NON_NEGATIVE_RANGES and low < 0:
+                fail(name, f'must not be negative, got {[low, high]}')
+            if name not in ('goal_low', 'goal_high') and low > high:
+                fail(name, f'must have low <= high, got {[low, high]}')
+            object.__setattr__(self, name, (low, high))
+        if self.obstacle_fraction[1] > 1.0:
+            fail('obstacle_fraction', f'must lie in [0, 1], got {list(self.obstacle_fraction)}')
+        if any(lo > hi for lo, hi in zip(self.goal_low, self.goal_high, strict=True)):
+            fail('goal_low', f'{list(self.goal_low)} must be <= goal_high '
+                 f'{list(self.goal_high)} component-wise')
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> 'SamplingParams':
+        """Build from a mapping; every field is required and unknown keys are refused."""
+        return cls(**check_config_keys(data, [f.name for f in fields(cls)], 'sampling'))
+
+    def to_dict(self) -> dict:
+        """Plain dict (JSON friendly, ranges as lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """A whole generator config file: Boids parameters and initial-condition sampling."""
+
+    boids: BoidsParams
+    sampling: SamplingParams
+
+
+def config_dir() -> Path:
+    """Return the installed share/boids_expert/config, else the source tree's config folder."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory('boids_expert')) / 'config'
+        if share.is_dir():
+            return share
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    return Path(__file__).resolve().parent.parent / 'config'
+
+
+def preset_path(preset: str = 'default') -> Path:
+    """Path of a shipped preset config (``default`` or ``thesis``)."""
+    if preset not in PRESETS:
+        raise ValueError(f'unknown preset {preset!r}; choose one of {", ".join(PRESETS)}')
+    return config_dir() / PRESETS[preset]
+
+
+def load_config(path=None) -> GeneratorConfig:
+    """Read a generator YAML (``boids`` and ``sampling`` sections); default: the default preset."""
+    path = preset_path('default') if path is None else Path(path)
+    doc = read_yaml(path)
+    unknown = sorted(set(doc) - {'boids', 'sampling'})
+    if unknown:
+        raise ValueError(f'config {path}: unknown section(s) {", ".join(map(repr, unknown))}; '
+                         'allowed: boids, sampling')
+    missing = [k for k in ('boids', 'sampling') if k not in doc]
+    if missing:
+        raise ValueError(f'config {path}: missing section(s) {", ".join(map(repr, missing))}')
+    try:
+        return GeneratorConfig(BoidsParams.from_dict(doc['boids']),
+                               SamplingParams.from_dict(doc['sampling']))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'config {path}: {exc}') from exc
+
+
+# --------------------------------------------------------------------------- scenarios
+
+@dataclass(frozen=True)
+class Scenarios:
+    """
+    Initial conditions of B scenarios.
+
+    Attributes:
+        pos, vel: (B, N, dim) boid start positions [m] and velocities [m/s] (0 when padded).
+        mask: (B, N) bool, boid present.
+        goal: (B, dim) [m]; obstacles: (B, M, dim) [m]; obstacle_radii: (B, M) [m].
+
+    """
+
+    pos: np.ndarray
+    vel: np.ndarray
+    mask: np.ndarray
+    goal: np.ndarray
+    obstacles: np.ndarray
+    obstacle_radii: np.ndarray
+
+
+def _rotate(xy, angle):
+    """Rotate (..., 2) vectors by ``angle`` [rad], which broadcasts against xy[..., 0]."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], -1)
+
+
+def sample_scenarios(rng: np.random.Generator, n: int, sampling: SamplingParams) -> Scenarios:
+    """Draw ``n`` random scenarios (see SamplingParams); the draws depend only on rng and n."""
+    sp = sampling
+    n_max, m = sp.max_agents, sp.n_obstacles
+
+    n_boids = rng.integers(sp.min_agents, n_max + 1, size=n)
+    goal_xy = rng.uniform(sp.goal_low, sp.goal_high, size=(n, 2))
+    distance = rng.uniform(*sp.start_distance, size=n)
+    heading = np.deg2rad(rng.uniform(*sp.approach_angle_deg, size=n))
+    towards = np.stack([np.cos(heading), np.sin(heading)], -1)  # (B, 2) swarm -> goal
+    centre_xy = goal_xy - distance[:, None] * towards
+
+    # Formation: distinct random cells of a G x G grid, jittered so that no two boids come
+    # closer than formation_min_gap, then the whole grid turned by a random angle.
+    grid = math.ceil(math.sqrt(2 * n_max))
+    cells = np.argsort(rng.random((n, grid * grid)), axis=1, kind='stable')[:, :n_max]
+    cell_xy = np.stack([cells % grid, cells // grid], -1).astype(float)
+    offsets = (cell_xy + 0.5 - grid / 2) * sp.formation_spacing
+    jitter = 0.5 * (sp.formation_spacing - sp.formation_min_gap)
+    offsets = offsets + rng.uniform(-jitter, jitter, size=(n, n_max, 2))
+    offsets = _rotate(offsets, rng.uniform(0.0, 2 * math.pi, size=n)[:, None])
+    pos_xy = centre_xy[:, None, :] + offsets
+
+    speed = rng.uniform(*sp.initial_speed, size=(n, n_max))
+    direction = rng.uniform(0.0, 2 * math.pi, size=(n, n_max))
+    vel_xy = speed[..., None] * np.stack([np.cos(direction), np.sin(direction)], -1)
+
+    fraction = rng.uniform(*sp.obstacle_fraction, size=(n, m))
+    offset = rng.uniform(*sp.obstacle_offset, size=(n, m))
+    radii = rng.uniform(*sp.obstacle_radius, size=(n, m))
+    side = np.stack([-towards[:, 1], towards[:, 0]], -1)  # left of the swarm -> goal line
+    obstacles_xy = (centre_xy[:, None, :]
+                    + fraction[..., None] * (goal_xy - centre_xy)[:, None, :]
+                    + offset[..., None] * side[:, None, :])
+
+    if sp.dim == 3:
+        centre_z = rng.uniform(*sp.altitude, size=n)
+        goal_z = rng.uniform(*sp.altitude, size=n)
+        boid_z = centre_z[:, None] + rng.uniform(-jitter, jitter, size=(n, n_max))
+        obstacle_z = centre_z[:, None] + fraction * (goal_z - centre_z)[:, None]
+        pos = np.concatenate([pos_xy, boid_z[..., None]], -1)
+        vel = np.concatenate([vel_xy, np.zeros((n, n_max, 1))], -1)
+        goal = np.concatenate([goal_xy, goal_z[:, None]], -1)
+        obstacles = np.concatenate([obstacles_xy, obstacle_z[..., None]], -1)
+    else:
+        pos, vel, goal, obstacles = pos_xy, vel_xy, goal_xy, obstacles_xy
+
+    mask = np.arange(n_max) < n_boids[:, None]
+    pos = np.where(mask[..., None], pos, 0.0)
+    vel = np.where(mask[..., None], vel, 0.0)
+    return Scenarios(pos, vel, mask, goal, obstacles, radii)
+
+
+def generate(n_trajectories: int, steps: int, seed: int, config: GeneratorConfig,
+             chunk_size: int = DEFAULT_CHUNK, progress: bool = False,
+             extra_params: Optional[dict] = None) -> dataset.Demonstrations:
+    """
+    Simulate ``n_trajectories`` random scenarios for ``steps`` states each.
+
+    All initial conditions are drawn first from ``numpy.random.default_rng(seed)``, then the
+    trajectories are simulated ``chunk_size`` at a time into one float32 array, so the result
+    does not depend on the chunk size. Returns the dataset (schema in ``dataset``).
+    """
+    if n_trajectories < 1:
+        raise ValueError(f'need at least 1 trajectory, got {n_trajectories}')
+    if steps < 2:
+        raise ValueError(f'need at least 2 steps per trajectory, got {steps}')
+    if chunk_size < 1:
+        raise ValueError(f'chunk size must be >= 1, got {chunk_size}')
+    params, sp = config.boids, config.sampling
+    dim, m, n_max = sp.dim, sp.n_obstacles, sp.max_agents
+    sc = sample_scenarios(np.random.default_rng(seed), n_trajectories, sp)
+
+    boids = slice(1 + m, 1 + m + n_max)
+    states = np.zeros((n_trajectories, steps, 1 + m + n_max, 2 * dim), dtype=np.float32)
+    states[:, :, 0, :dim] = sc.goal[:, None, :]
+    states[:, :, 1:1 + m, :dim] = sc.obstacles[:, None, :, :]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_trajectories * (steps - 1), unit='step', unit_scale=True,
+                   desc='boids', file=sys.stderr, dynamic_ncols=True)
+    try:
+        for lo in range(0, n_trajectories, chunk_size):
+            sl = slice(lo, min(lo + chunk_size, n_trajectories))
+            pos, vel, mask = sc.pos[sl], sc.vel[sl], sc.mask[sl]
+            goal, obstacles, radii = sc.goal[sl], sc.obstacles[sl], sc.obstacle_radii[sl]
+            states[sl, 0, boids, :dim] = pos
+            states[sl, 0, boids, dim:] = vel
+            for t in range(1, steps):
+                pos, vel = step(pos, vel, mask, goal, obstacles, radii, params)
+                states[sl, t, boids, :dim] = pos
+                states[sl, t, boids, dim:] = vel
+                if bar is not None:
+                    bar.update(sl.stop - sl.start)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    mask = np.concatenate([np.ones((n_trajectories, 1 + m), bool), sc.mask], axis=1)
+    radii = np.zeros((n_trajectories, 1 + m + n_max), dtype=np.float32)
+    radii[:, 1:1 + m] = sc.obstacle_radii
+    radii[:, boids] = np.where(sc.mask, params.size, 0.0)
+    meta = {'boids': params.to_dict(), 'sampling': sp.to_dict(),
+            'trajectories': n_trajectories, 'steps': steps, 'seed': seed,
+            'generator': 'boids_expert.generate'}
+    meta.update(extra_params or {})
+    return dataset.Demonstrations(
+        states=states, kinds=dataset.entity_kinds(m, n_max), mask=mask, radii=radii,
+        n_boids=sc.mask.sum(axis=1).astype(np.int32), dt=params.dt, seed=seed, dim=dim,
+        params=meta)
+
+
+# --------------------------------------------------------------------------- CLI
+
+def _one_line(exc) -> str:
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:
+        return f'{exc.strerror}: {exc.filename}'
+    return ' '.join(str(exc).split())
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argument parser that reports a bad argument as one ``error: ...`` line."""
+
+    def error(self, message):
+        raise _UsageError(f'{message} (see --help)')
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog='generate',
+        description='Generate Boids flocking demonstrations (thesis Chapter 3.1) as an .npz '
+                    'file for imitation learning.',
+        epilog='Example: ros2 run boids_expert generate --out demos.npz --trajectories 2048 '
+               '--steps 35 --seed 0')
+    parser.add_argument('--out', required=True, type=Path, metavar='FILE.npz',
+                        help='output file (written atomically)')
+    parser.add_argument('--trajectories', '-n', type=int, default=DEFAULT_TRAJECTORIES,
+                        metavar='N', help='number of trajectories (default: %(default)s)')
+    parser.add_argument('--steps', '-t', type=int, default=DEFAULT_STEPS, metavar='T',
+                        help='states per trajectory, 5 Hz with the presets '
+                             '(default: %(default)s)')
+    parser.add_argument('--seed', '-s', type=int, default=0, metavar='S',
+                        help='random seed; same seed and config give the same file '
+                             '(default: %(default)s)')
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument('--config', type=Path, metavar='YAML',
+                        help='generator config with boids: and sampling: sections '
+                             '(default: the installed config/boids_default.yaml)')
+    source.add_argument('--preset', choices=sorted(PRESETS),
+                        help='shipped config: default (metres, Crazyflie-flyable) or thesis '
+                             '(Table 3.2 units)')
+    parser.add_argument('--min-agents', type=int, metavar='A',
+                        help='fewest boids per trajectory (default: from the config)')
+    parser.add_argument('--max-agents', type=int, metavar='B',
+                        help='most boids; smaller swarms are padded and masked '
+                             '(default: from the config)')
+    parser.add_argument('--dim', type=int, choices=(2, 3),
+                        help='space dimension (default: from the config, 2)')
+    parser.add_argument('--chunk-size', type=int, default=DEFAULT_CHUNK, metavar='C',
+                        help='trajectories simulated at once; only memory and speed depend on '
+                             'it (default: %(default)s)')
+    parser.add_argument('--quiet', '-q', action='store_true', help='no progress bar')
+    return parser
+
+
+def _resolve_config(args) -> GeneratorConfig:
+    path = args.config if args.config is not None else preset_path(args.preset or 'default')
+    config = load_config(path)
+    sp = config.sampling.to_dict()
+    for key, value in (('min_agents', args.min_agents), ('max_agents', args.max_agents),
+                       ('dim', args.dim)):
+        if value is not None:
+            sp[key] = value
+    if args.min_agents is not None and args.max_agents is None:
+        sp['max_agents'] = max(sp['max_agents'], args.min_agents)
+    if args.max_agents is not None and args.min_agents is None:
+        sp['min_agents'] = min(sp['min_agents'], args.max_agents)
+    try:
+        return GeneratorConfig(config.boids, SamplingParams.from_dict(sp))
+    except ValueError as exc:
+        raise ValueError(f'{exc}; check --min-agents/--max-agents') from exc
+
+
+def main(argv=None) -> int:
+    """Entry point of ``ros2 run boids_expert generate``; returns the exit status."""
+    parser = _build_parser()
+    tmp = None
+    try:
+        args = parser.parse_args(argv)
+        if args.trajectories < 1:
+            raise _UsageError(f'--trajectories must be >= 1, got {args.trajectories}')
+        if args.steps < 2:
+            raise _UsageError(f'--steps must be >= 2 (a trajectory needs a next state), got '
+                              f'{args.steps}')
+        if args.chunk_size < 1:
+            raise _UsageError(f'--chunk-size must be >= 1, got {args.chunk_size}')
+        config = _resolve_config(args)
+        tmp = dataset.open_atomic(args.out)
+        data = generate(args.trajectories, args.steps, args.seed, config,
+                        chunk_size=args.chunk_size, progress=not args.quiet)
+        dataset.save(args.out, data, tmp=tmp)
+        tmp = None
+    except _UsageError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        print(f'error: {_one_line(exc)}', file=sys.stderr)
+        return 1
+    finally:
+        if tmp is not None:
+            dataset.discard(tmp)
+    if not args.quiet:
+        print(f'wrote {args.out}: {args.trajectories} trajectories x {args.steps} steps, '
+              f'{config.sampling.min_agents}-{config.sampling.max_agents} boids, '
+              f'{config.sampling.n_obstacles} obstacle(s), dim {config.sampling.dim}',
+              file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
