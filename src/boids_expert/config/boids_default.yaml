@@ -13,11 +13,13 @@
 boids:
   # Comfort distance [m]. Chapter 3.3: the boid is a point, "size" is the distance it keeps
   # from other entities, so it must be much larger than the drone (0.06 m collision radius).
-  # Measured on 512 trajectories with the other values below: 0.45 m keeps the closest pair
-  # above 0.19 m in 99 % of them; 0.4 m gives 0.16 m and pair collisions in 0.6 % of them;
-  # 0.5 m gives 0.21 m but a slower arrival (95th percentile of the mean goal distance at
-  # step 35: 0.71 m against 0.57 m). 5 drones settle about 0.37 m apart around the goal.
-  size: 0.45
+  # The demonstrations alone would be safe with 0.45 m, but flown through the PID (which
+  # lags a 5 Hz setpoint: t90 0.3 s) two of the five deployment drones touched near the goal
+  # (closest 0.121 m). With 0.5 m, the separation and alignment gains below, the flown
+  # expert keeps 0.20 m in the deployment scenario with no collision, while 99.8 % of the
+  # 512-trajectory check stay collision-free and 99.2 % reach the goal within 35 steps;
+  # 0.55-0.6 m spread the settled swarm so wide that only 79-90 % count as arrived.
+  size: 0.5
   # Neighbourhood radius [m]: covers a 5-9 drone formation 0.5 m apart (about 2 m across), so
   # alignment and cohesion see the nearby part of the swarm, not drones on the far side.
   neighbor_radius: 1.5
@@ -31,15 +33,17 @@ boids:
   dt: 0.2
   # Separation gain [m^2/s^2] on sum (p_i - p_j) / d^2 over neighbours (and obstacle
   # surfaces) closer than `size`: at 0.2 m from a neighbour it asks for
-  # 1.5 * (1/0.2 - 1/0.45) = 4.2 m/s^2, twice max_acceleration, so it wins close in.
-  separation_weight: 1.5
+  # 3.0 * (1/0.2 - 1/0.5) = 9 m/s^2, far above max_acceleration, so it wins close in
+  # (1.5 let the flown drones close to 0.12 m).
+  separation_weight: 3.0
   # 1: the 1/d push between boids fades linearly to 0 at `size` instead of stopping
   # abruptly (the thesis's law, 0). Without the fade the swarm keeps jostling at 0.4-0.6 m/s
   # around the goal after 12 s; with it the drones come to rest (< 0.05 m/s) and hover.
   separation_taper: 1.0
   # Alignment gain [1/s] towards the neighbours' mean velocity: relative velocities decay
-  # with a 2 s time constant, enough to move as a flock without overriding goal seeking.
-  alignment_weight: 0.5
+  # with a 1 s time constant, so a drone arriving behind the flock matches its speed
+  # instead of running into it (0.5 s^-1 let that happen in flight).
+  alignment_weight: 1.0
   # Cohesion gain [1/s^2] towards the neighbours' centroid: 0.2 m/s^2 per metre of offset
   # keeps the flock together after it splits around the obstacle, weaker than separation.
   cohesion_weight: 0.2
