@@ -32,6 +32,7 @@ setup(
             'metrics_node = swarm_sim.metrics_node:main',
             'swarm_up = swarm_sim.swarm_up:main',
             'inject = swarm_sim.inject:main',
+            'experiment = swarm_sim.experiment:main',
         ],
         # Node classes, for composing several in one process (swarm_sim.bringup).
         'swarm_stack.nodes': [

@@ -52,6 +52,8 @@ class PidNode(Node):
               'a setpoint older than this means hover in place [s sim time]', 0.0, 1e6),
         Param('cmd_wait_timeout_s', 1.0,
               "lockstep: longest wait for a tick's cmd_vel [s wall]", 0.0, 600.0),
+        Param('wait_for_controller', True,
+              'lockstep: wait for the controller on ticks (false: fly without one, hovering)'),
     ]
 
     def __init__(self, **kwargs):
@@ -115,7 +117,8 @@ class PidNode(Node):
         step = round(t * self.cfg['pid_hz'] / 1e9)
         # Wait for a live controller, and at start-up for one not discovered yet; a controller
         # that was seen and is gone is not waited for (the failsafe takes over).
-        expect = self._controller_live or not self._controller_seen
+        expect = self.cfg['wait_for_controller'] and (
+            self._controller_live or not self._controller_seen)
         waiting = (self.lockstep and t % self.tick_ns == 0 and expect
                    and (self.guard.setpoint is None or self.guard.setpoint[0] != t))
         if waiting:

@@ -36,7 +36,7 @@ def fly(ros_context, executor, scenario, pid_ids=(0, 1, 2), kill_pid_at=None, se
     sim = SimNode(context=ros_context, parameter_overrides=[
         Parameter('scenario', value=scenario), Parameter('startup_timeout_s', value=2.0)])
     pids = {i: PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
-        Parameter('cmd_wait_timeout_s', value=0.0)]) for i in pid_ids}
+        Parameter('wait_for_controller', value=False)]) for i in pid_ids}
     probe = rclpy.create_node('probe', context=ros_context)
     states, events = {}, []
     probe.create_subscription(SwarmState, '/swarm/states',

@@ -1,0 +1,138 @@
+"""Real-time factor of the ROS graph in lockstep (medians of repeated runs, min and max).
+
+Two cases, each run in a fresh process:
+
+- ``hover``: the simulator and N PID nodes composed on one executor, no controllers (issue 4:
+  the sim <-> PID lockstep handshake with physics and PID, nothing else);
+- ``swarm``: the whole graph through ``swarm_up`` (sim, metrics, and per drone relay,
+  controller, PID), composed in one process or one process per node.
+
+Reports the real-time factor (sim time / wall time of the episode), CPU seconds per simulated
+second of every process involved, and the peak resident memory of the largest process.
+
+    python benchmarks/bench_graph.py hover --drones 1 5 20
+    python benchmarks/bench_graph.py swarm --drones 5 10 20 --mode composed processes
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def hover_worker(n, duration, executor_kind):
+    """Compose sim + N PIDs, hover for ``duration`` sim seconds; print one JSON line."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from swarm_sim.node_main import make_executor
+    from swarm_sim.pid_node import PidNode
+    from swarm_sim.sim_node import SimNode
+
+    rclpy.init()
+    sim = SimNode(parameter_overrides=[
+        Parameter('scenario', value='deployment'), Parameter('n_drones', value=n),
+        Parameter('duration_s', value=float(duration))])
+    pids = [PidNode(namespace=f'/drone{i}', parameter_overrides=[
+        Parameter('wait_for_controller', value=False)]) for i in range(n)]
+    executor = make_executor(executor_kind)
+    for node in (sim, *pids):
+        executor.add_node(node)
+    while sim.step == 0:
+        executor.spin_once(timeout_sec=0.05)
+    start_step, start = sim.step, time.perf_counter()
+    cpu0 = time.process_time()
+    while not sim.finished:
+        executor.spin_once(timeout_sec=0.05)
+    wall = time.perf_counter() - start
+    sim_time = (sim.step - start_step) / sim.scenario.pid_hz
+    print(json.dumps({'rtf': sim_time / wall, 'cpu_per_sim_s': (time.process_time() - cpu0)
+                      / sim_time, 'late_inputs': int(sim.late_inputs.sum())}))
+    for node in (sim, *pids):
+        node.destroy_node()
+    rclpy.shutdown()
+
+
+def run_hover(n, duration, executor_kind):
+    out = subprocess.run([sys.executable, __file__, '_hover', str(n), str(duration),
+                          executor_kind], capture_output=True, text=True, timeout=1800)
+    if out.returncode:
+        raise RuntimeError(out.stderr[-2000:])
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result['peak_rss_mb'] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return result
+
+
+def run_swarm(n, mode, controller, duration, executor_kind):
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, '-m', 'swarm_sim.swarm_up', '--quiet', '--drones', str(n),
+                   '--controller', controller, '--duration', str(duration), '--executor',
+                   executor_kind, '--output', tmp]
+        if mode == 'composed':
+            command.append('--compose')
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        out = subprocess.run(command, capture_output=True, text=True, timeout=1800)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if out.returncode:
+            raise RuntimeError(out.stderr[-2000:])
+        summary = json.loads((Path(tmp) / 'summary.json').read_text())
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return {'rtf': summary['real_time_factor'], 'cpu_per_sim_s': cpu / summary['sim_time_s'],
+            'late_inputs': summary['late_inputs'], 'peak_rss_mb': after.ru_maxrss / 1024,
+            'collisions': summary['collisions']}
+
+
+def stats(values):
+    """Return median, min and max of ``values``."""
+    return {'median': statistics.median(values), 'min': min(values), 'max': max(values)}
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == '_hover':
+        hover_worker(int(argv[1]), float(argv[2]), argv[3])
+        return 0
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('case', choices=('hover', 'swarm'))
+    parser.add_argument('--drones', nargs='+', type=int, default=[1, 5, 20])
+    parser.add_argument('--mode', nargs='+', choices=('composed', 'processes'),
+                        default=['composed'], help='swarm: how the nodes run')
+    parser.add_argument('--controller', default='gnn', choices=('gnn', 'boids'))
+    parser.add_argument('--duration', type=float, default=12.0, help='sim seconds per run')
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--executor', default='events', choices=('events', 'single'))
+    parser.add_argument('--json', type=Path, help='append the results to this JSON file')
+    args = parser.parse_args(argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    results = []
+    for mode in (args.mode if args.case == 'swarm' else ['composed']):
+        for n in args.drones:
+            runs = [run_hover(n, args.duration, args.executor) if args.case == 'hover' else
+                    run_swarm(n, mode, args.controller, args.duration, args.executor)
+                    for _ in range(args.repeats)]
+            entry = {'case': args.case, 'mode': mode, 'drones': n, 'executor': args.executor,
+                     'controller': args.controller if args.case == 'swarm' else None,
+                     'repeats': args.repeats, 'rtf': stats([r['rtf'] for r in runs]),
+                     'cpu_per_sim_s': stats([r['cpu_per_sim_s'] for r in runs]),
+                     'peak_rss_mb': max(r['peak_rss_mb'] for r in runs),
+                     'late_inputs': max(r['late_inputs'] for r in runs)}
+            results.append(entry)
+            rtf = entry['rtf']
+            print(f'{args.case:6s} {mode:9s} N={n:3d}: {rtf["median"]:6.1f}x real time '
+                  f'(min {rtf["min"]:.1f}, max {rtf["max"]:.1f}), '
+                  f'{entry["cpu_per_sim_s"]["median"]:.2f} CPU s per sim s, '
+                  f'peak RSS {entry["peak_rss_mb"]:.0f} MB', flush=True)
+    if args.json:
+        existing = json.loads(args.json.read_text()) if args.json.exists() else []
+        args.json.write_text(json.dumps(existing + results, indent=2) + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
