@@ -1,0 +1,68 @@
+"""Small runs of the Chapter 4 experiments: both transports agree, reruns resume."""
+
+import csv
+import json
+import shutil
+import subprocess
+
+import pytest
+
+
+METRICS = ('episode_reward', 'collisions', 'drones_at_goal', 'mean_time_to_goal_s',
+           'first_collision_time_s', 'centroid_goal_distance_m')
+
+
+def experiment(*args, timeout=900):
+    return subprocess.run([shutil.which('ros2'), 'run', 'swarm_sim', 'experiment', args[0],
+                           '--quiet', *args[1:]], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def rows(folder):
+    with (folder / 'trials.csv').open(newline='') as stream:
+        return sorted(csv.DictReader(stream),
+                      key=lambda r: (r['controller'], r['model'], float(r['sigma']),
+                                     int(r['n_drones']), int(r['trial'])))
+
+
+@pytest.mark.parametrize('command', [
+    ['noise-sweep', '--controllers', 'gnn_noise', 'boids', '--sigmas', '0', '0.6',
+     '--trials', '2', '--duration', '4'],
+    ['scale', '--controllers', 'boids', '--drones', '6', '--scaled', 'gnn_scaled',
+     '--scaled-drones', '7', '--trials', '1', '--duration', '4'],
+], ids=['noise-sweep', 'scale'])
+def test_ros_and_inproc_transports_agree(tmp_path, command):
+    inproc, ros = tmp_path / 'inproc', tmp_path / 'ros'
+    result = experiment(*command, '--output', str(inproc), '--workers', '2')
+    assert result.returncode == 0, result.stderr
+    result = experiment(*command, '--output', str(ros), '--transport', 'ros')
+    assert result.returncode == 0, result.stderr
+    a, b = rows(inproc), rows(ros)
+    assert len(a) == len(b) > 0
+    for x, y in zip(a, b, strict=True):
+        assert {k: x[k] for k in METRICS} == {k: y[k] for k in METRICS}
+    summary = json.loads((inproc / 'summary.json').read_text())
+    assert summary['points'] and all(p['trials'] >= 1 for p in summary['points'])
+    figure = 'noise_sweep.png' if command[0] == 'noise-sweep' else 'scale.png'
+    assert (inproc / figure).stat().st_size > 10_000
+
+
+def test_rerun_skips_finished_trials_and_refuses_another_experiment(tmp_path):
+    out = str(tmp_path / 'sweep')
+    base = ['noise-sweep', '--controllers', 'boids', '--sigmas', '0.3', '--trials', '2',
+            '--duration', '2', '--output', out, '--workers', '1']
+    assert experiment(*base).returncode == 0
+    first = rows(tmp_path / 'sweep')
+    assert experiment(*base).returncode == 0
+    assert rows(tmp_path / 'sweep') == first          # nothing ran twice
+    other = experiment(*base[:-4], '--trials', '3', '--output', out)
+    assert other.returncode == 2 and 'different experiment' in other.stderr
+
+
+def test_noise_hurts_the_expert_in_the_sweep(tmp_path):
+    out = tmp_path / 'sweep'
+    result = experiment('noise-sweep', '--controllers', 'boids', '--sigmas', '0', '1.0',
+                        '--trials', '3', '--output', str(out))
+    assert result.returncode == 0, result.stderr
+    points = {p['sigma']: p for p in json.loads((out / 'summary.json').read_text())['points']}
+    assert points[1.0]['episode_reward']['mean'] < points[0.0]['episode_reward']['mean']
