@@ -1,0 +1,96 @@
+"""Combine the JSON files of one ``scripts/bench`` run into results.json and a markdown table."""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import platform
+import subprocess
+import sys
+
+
+def _load(folder, name):
+    path = folder / f'{name}.json'
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _cpu_model():
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                return line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or 'unknown CPU'
+
+
+def _fmt(s, unit='', digits=1):
+    return f'{s["median"]:.{digits}f}{unit} ({s["min"]:.{digits}f}-{s["max"]:.{digits}f})'
+
+
+def markdown(results):
+    """Return the markdown tables of the results."""
+    m = results['machine']
+    lines = [f'Machine: {m["cpu"]}, {m["cpus"]} cores, Python {m["python"]}; '
+             f'{m["date"]}. Figures: median (min-max) of repeated runs.', '']
+    physics = results.get('physics')
+    if physics:
+        lines += ['| physics + PID core (no ROS) | drone-steps/s | gym-pybullet-drones here |',
+                  '|---|---|---|']
+        for row in physics['results']:
+            gym = row.get('gym_pybullet_drones_reference')
+            lines.append(f'| N = {row["n_drones"]} | {_fmt(row["drone_steps_per_s"], "", 0)} '
+                         f'| {f"{gym:,}" if gym else "-"} |')
+        lines.append('')
+    graph = results.get('graph')
+    if graph:
+        lines += ['| ROS graph, lockstep | N | real-time factor | CPU s per sim s | '
+                  'peak RSS [MB] |', '|---|---|---|---|---|']
+        for row in graph:
+            what = 'sim + PIDs (hover), composed' if row['case'] == 'hover' else \
+                f'whole graph ({row["controller"]}), {row["mode"]}'
+            lines.append(f'| {what} | {row["drones"]} | {_fmt(row["rtf"], "x")} | '
+                         f'{_fmt(row["cpu_per_sim_s"], "", 2)} | {row["peak_rss_mb"]:.0f} |')
+        lines.append('')
+    gnn = results.get('gnn')
+    if gnn:
+        lines += ['| GNN inference (1 thread) | median [ms] | p99 [ms] |', '|---|---|---|']
+        for row in gnn['tick']:
+            lines.append(f'| one drone, {row["entities"]} perceived entities | '
+                         f'{_fmt(row["median_ms"], "", 3)} | {_fmt(row["p99_ms"], "", 3)} |')
+        for row in gnn['batched']:
+            s = row['command_local_views_ms']
+            lines.append(f'| {row["swarms"]} swarms x {row["drones_per_swarm"]} drones, '
+                         f'per-drone views | {_fmt(s, "", 1)} | '
+                         f'{s["drone_commands_per_s"]:.3g} commands/s |')
+        lines.append('')
+    boids = results.get('boids')
+    if boids:
+        lines += ['| demonstration generation | wall [s] | peak RSS [MB] |', '|---|---|---|']
+        for case in boids['cases']:
+            lines.append(f'| {case["trajectories"]} x {case["steps"]} x {case["boids"]} boids '
+                         f'| {_fmt(case["wall_s"], "", 2)} | {case["peak_rss_mb"]["max"]:.0f} |')
+        lines.append('')
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument('folder', type=Path)
+    parser.add_argument('--json', type=Path, required=True)
+    parser.add_argument('--markdown', type=Path, required=True)
+    args = parser.parse_args(argv)
+    date = subprocess.run(['date', '-u', '+%Y-%m-%d'], capture_output=True, text=True).stdout
+    results = {
+        'machine': {'cpu': _cpu_model(), 'cpus': os.cpu_count(),
+                    'python': platform.python_version(), 'date': date.strip()},
+        **{name: _load(args.folder, name) for name in ('physics', 'boids', 'gnn', 'graph')},
+    }
+    args.json.write_text(json.dumps(results, indent=2) + '\n')
+    args.markdown.write_text(markdown(results) + '\n')
+    print(markdown(results))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
