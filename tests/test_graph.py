@@ -37,6 +37,7 @@ def assert_reached_goal_safely(result, summary, states):
     assert summary['collisions'] == 0
     assert summary['drones_at_goal'] == 5
     assert summary['late_inputs'] == 0
+    assert summary['missing_states'] == 0 and summary['completed']
     assert states['position'].shape == (481, 5, 3)
 
 

@@ -9,6 +9,8 @@ predicted velocity change (see :mod:`swarm_sim.controller_node` for topics and t
 Only the checkpoint is loaded: no training code is imported.
 """
 
+import numpy as np
+
 from swarm_gnn_controller.checkpoint import CheckpointError
 from swarm_gnn_controller.policy import GnnPolicy
 from swarm_sim.controller_node import COMMON_PARAMS, ControllerNode
@@ -35,10 +37,14 @@ class GnnControllerNode(ControllerNode):
 
         torch.set_num_threads(1)  # one forward pass of a tiny graph: threads only cost
         try:
-            return GnnPolicy.from_checkpoint(cfg['model'],
-                                             max_delta_v=cfg['max_delta_v'] or None)
+            policy = GnnPolicy.from_checkpoint(cfg['model'],
+                                               max_delta_v=cfg['max_delta_v'] or None)
         except CheckpointError as error:
             raise ConfigError(str(error)) from None
+        # One forward pass now, so the first tick does not pay torch's first-call costs.
+        policy.command(np.zeros((1, 4)), np.zeros((1, 1, 4)), np.ones((1, 1), bool),
+                       np.ones((1, 2)), np.zeros((1, 1, 2)), np.ones((1, 1)))
+        return policy
 
 
 def main(args=None):

@@ -50,7 +50,7 @@ class PidNode(Node):
               0.0, 1000.0),
         Param('setpoint_timeout_s', 0.5,
               'a setpoint older than this means hover in place [s sim time]', 0.0, 1e6),
-        Param('cmd_wait_timeout_s', 1.0,
+        Param('cmd_wait_timeout_s', 3.0,
               "lockstep: longest wait for a tick's cmd_vel [s wall]", 0.0, 600.0),
         Param('wait_for_controller', True,
               'lockstep: wait for the controller on ticks (false: fly without one, hovering)'),

@@ -13,9 +13,10 @@ SENSOR_STATE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=5,
     reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 
-#: Lockstep traffic: every step's sample must arrive, in order.
+#: Lockstep traffic: every step's sample must arrive, in order. The depth lets a reader that
+#: is not part of the handshake (metrics, recorder) fall 2.5 s (at 40 Hz) behind losslessly.
 LOCKSTEP_STATE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
+    history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: Commands (velocity setpoints, rotor speeds) in both clock modes.

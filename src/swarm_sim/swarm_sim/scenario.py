@@ -128,7 +128,7 @@ class Scenario:
     pid_hz: int = 40
     ctrl_hz: int = 5
     clock: str = 'lockstep'
-    lockstep_timeout_s: float = 1.0  # [s] wall clock
+    lockstep_timeout_s: float = 5.0  # [s] wall clock
     seed: int = 0
     duration_s: float = 12.0  # [s] sim time
     physics: PhysicsOptions = field(default_factory=PhysicsOptions)

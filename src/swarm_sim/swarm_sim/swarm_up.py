@@ -135,7 +135,7 @@ def run_inproc(args, scenario, model, policy, reward):
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
                'real_time_factor': sim_time / max(result.wall_time_s, 1e-9), 'late_inputs': 0,
-               'node_deaths': []}
+               'node_deaths': [], 'missing_states': 0, 'completed': True}
     return summary, result.t, result.position, result.velocity
 
 
@@ -235,8 +235,13 @@ def run_ros(args, scenario_file, scenario, model, reward):
                      f'{"" if args.compose else f"{len(specs)} processes"}; '
                      f'{scenario.n_drones} drones, {args.controller} ({model}), '
                      f'{scenario.clock}, noise {args.noise:g}')
+        last_check = 0.0
         while not supervisor.done:
             executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if now - last_check < 0.2:
+                continue   # keep the loop on the messages; look at the processes at 5 Hz
+            last_check = now
             for spec, code in graph.deaths():
                 deaths.append({'node': spec.label, 'exit_code': code,
                                'sim_time_s': max(supervisor.last_step, 0) / scenario.pid_hz})
@@ -249,7 +254,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
                               f'{Path(args.output) / "logs"}'
             if failure:
                 break
-            if time.monotonic() - started > args.timeout:
+            if now - started > args.timeout:
                 failure = f'the episode did not end within --timeout {args.timeout:g} s'
                 break
             progress.update(supervisor)
@@ -269,6 +274,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
                'sim_time_s': sim_time, 'wall_time_s': wall,
                'real_time_factor': sim_time / max(wall, 1e-9),
                'late_inputs': supervisor.late_inputs, 'node_deaths': deaths,
+               'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
+                                     .sum()),
                'completed': failure is None}
     t = np.arange(k + 1) / scenario.pid_hz
     return summary, t, supervisor.position[:k + 1], supervisor.velocity[:k + 1], failure

@@ -49,8 +49,10 @@ ctrl_hz: 5
 clock: lockstep
 
 # Wall-clock seconds the lockstep simulator waits for a missing command before it goes on
-# with the drone's last rpm (counted as a late input).
-lockstep_timeout_s: 1.0
+# with the drone's last rpm (counted as a late input). It only bounds the wait for a hung node
+# (a drone whose PID is gone is not waited for); it must exceed the PID's wait for its
+# controller (pid_node cmd_wait_timeout_s, 3 s) so a slow machine never changes a trajectory.
+lockstep_timeout_s: 5.0
 
 # Seed for everything random in the episode (noise relays, controllers).
 seed: 0
