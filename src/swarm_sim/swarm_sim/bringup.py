@@ -86,10 +86,12 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     clock = scenario.clock
     rates = (('clock', clock), ('pid_hz', scenario.pid_hz))
     # Step 0 waits for the whole graph: each odom read by a PID and a controller, the states by
-    # every relay, the metrics node and the bring-up's recorder.
+    # every relay, the metrics node and the bring-up's recorder. /clock at the controller rate:
+    # control keys on message stamps, and 3N+1 clock callbacks per PID step are not free.
     sim_params = [('scenario', str(scenario_file)), ('n_drones', scenario.n_drones),
                   ('clock', clock), ('seed', seed), ('duration_s', float(scenario.duration_s)),
-                  ('min_odom_subscribers', 2), ('min_state_subscribers', scenario.n_drones + 2)]
+                  ('min_odom_subscribers', 2), ('min_state_subscribers', scenario.n_drones + 2),
+                  ('clock_hz', scenario.ctrl_hz)]
     specs = [
         NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
         NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',

@@ -1,8 +1,9 @@
 """Metrics node: the thesis's reward (Eq. 4.1 / 4.2) and collision counts, live on a topic.
 
 Subscribes ``/swarm/states``, ``/swarm/world`` and ``/swarm/events``; publishes
-``/swarm/metrics`` (``swarm_msgs/SwarmMetrics``) for every state, with the reward scored at
-``reward_hz`` (config/reward.yaml) and collisions taken from the simulator's contact events.
+``/swarm/metrics`` (``swarm_msgs/SwarmMetrics``) at every reward tick (``reward_hz`` of
+config/reward.yaml, 5 Hz), closest approaches taken over every state, collisions from the
+simulator's contact events.
 A new episode (``EPISODE_START``) starts the sums again.
 """
 
@@ -83,8 +84,10 @@ class MetricsNode(Node):
                                           world.goal_tolerance, world.obstacle_centres,
                                           world.obstacle_radii)
         self._last_step = msg.step
-        self.metrics.add_state(state.time, state.position,
-                               score=msg.step % self.score_every == 0)
+        scored = msg.step % self.score_every == 0
+        self.metrics.add_state(state.time, state.position, score=scored)
+        if not scored:
+            return   # published once per reward tick
         m = self.metrics
         cumulative = np.array([m.drones[int(i)].reward for i in state.ids])
         out = SwarmMetrics(step=msg.step, episode_reward=m.episode_reward,

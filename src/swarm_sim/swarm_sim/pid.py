@@ -60,7 +60,7 @@ import math
 
 import numpy as np
 
-from swarm_sim.cf2x import CF2X, DEFAULT_CF2X, quaternion_to_matrix, quaternion_to_rpy
+from swarm_sim.cf2x import CF2X, DEFAULT_CF2X, quaternion_to_matrix
 
 
 Vec3 = tuple[float, float, float]
@@ -203,8 +203,9 @@ class VelocityPid:
         if pos.shape != (n, 3) or quat.shape != (n, 4) or vel.shape != (n, 3):
             raise ValueError(f'state: expected position (N, 3), quaternion (N, 4), velocity '
                              f'(N, 3) with N = {n}, got {pos.shape}, {quat.shape}, {vel.shape}')
+        rot = quaternion_to_matrix(quat)  # (N, 3, 3), columns: body axes in the world
         rpy = getattr(state, 'rpy', None)
-        rpy = quaternion_to_rpy(quat) if rpy is None else np.asarray(rpy, dtype=float)
+        rpy = _rpy_from_matrix(rot) if rpy is None else np.asarray(rpy, dtype=float)
         v_target = np.asarray(target_velocity, dtype=float)
         if v_target.shape == (n, 2):
             v_target = np.column_stack([v_target, np.zeros(n)])
@@ -217,7 +218,6 @@ class VelocityPid:
             self._yaw_hold[fresh] = rpy[fresh, 2]
             self._fresh[:] = False
         yaw = self._yaw_hold if target_yaw is None else _per_drone(target_yaw, n, 'target_yaw')
-        rot = quaternion_to_matrix(quat)  # (N, 3, 3), columns: body axes in the world
 
         # 1. Translational PID -> desired thrust vector [N].
         pos_e = np.zeros((n, 3))
@@ -264,3 +264,10 @@ class VelocityPid:
         pwm = np.minimum(np.maximum(u_thrust[:, None] + torque @ self._mixer_t, g.pwm_min),
                          g.pwm_max)
         return g.pwm_to_rpm_scale * pwm + g.pwm_to_rpm_offset
+
+
+def _rpy_from_matrix(rot):
+    """Roll, pitch, yaw (N, 3) [rad] of body-to-world rotations (N, 3, 3) (ZYX convention)."""
+    return np.column_stack([np.arctan2(rot[:, 2, 1], rot[:, 2, 2]),
+                            np.arcsin(np.clip(-rot[:, 2, 0], -1.0, 1.0)),
+                            np.arctan2(rot[:, 1, 0], rot[:, 0, 0])])

@@ -97,6 +97,9 @@ class SimNode(Node):
               0.0, 1e6),
         Param('realtime_factor', 1.0, 'realtime: sim speed relative to the wall clock',
               0.01, 100.0),
+        Param('clock_hz', 0, '/clock publication rate [Hz]; 0: every PID step. Nodes read '
+              'no time from their clocks for control, so a lower rate only coarsens log stamps '
+              'and saves every node a callback per step', 0, 10_000),
         Param('gui', False, 'open the PyBullet GUI (needs a display)'),
     ]
 
@@ -113,6 +116,9 @@ class SimNode(Node):
         self.substeps = sc.physics_steps_per_pid
         self.pid_period = 1.0 / sc.pid_hz
         self.max_step = round(sc.duration_s * sc.pid_hz)
+        if cfg['clock_hz'] and sc.pid_hz % cfg['clock_hz']:
+            raise ConfigError(f"clock_hz={cfg['clock_hz']} does not divide pid_hz={sc.pid_hz}")
+        self.clock_every = sc.pid_hz // cfg['clock_hz'] if cfg['clock_hz'] else 1
         self.physics = SwarmPhysics.from_scenario(sc, gui=cfg['gui'])
         self.world = world_arrays(sc)
 
@@ -276,9 +282,10 @@ class SimNode(Node):
         self.at_goal |= planar <= self.scenario.goal_tolerance
         for i in np.flatnonzero(newly):
             self._event(SwarmEvent.GOAL_REACHED, int(i), detail=f'{planar[i]:.3f} m')
-        clock = ClockMsg()
-        seconds_to_stamp(clock.clock, t)
-        self.clock_pub.publish(clock)
+        if self.step % self.clock_every == 0:
+            clock = ClockMsg()
+            seconds_to_stamp(clock.clock, t)
+            self.clock_pub.publish(clock)
         flags = (SwarmState.FLAG_ALIVE * self.live.astype(np.uint8)
                  | SwarmState.FLAG_COLLIDED * self.collided.astype(np.uint8)
                  | SwarmState.FLAG_AT_GOAL * self.at_goal.astype(np.uint8))
