@@ -261,6 +261,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     except KeyboardInterrupt:
         failure = 'interrupted (Ctrl-C)'
     finally:
+        ended = time.monotonic()
         progress.close()
         graph.stop()
         if recorder is not None:
@@ -268,7 +269,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
         node.destroy_node()
         rclpy.try_shutdown()
     k = supervisor.last_step
-    wall = time.monotonic() - (supervisor.first_state_wall or started)
+    wall = ended - (supervisor.first_state_wall or started)
     sim_time = max(k, 0) / scenario.pid_hz
     summary = {**_summary_base(args, scenario, model, 'ros'), **supervisor.metrics.summary(),
                'sim_time_s': sim_time, 'wall_time_s': wall,
