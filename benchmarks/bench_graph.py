@@ -5,7 +5,10 @@ Two cases, each run in a fresh process:
 - ``hover``: the simulator and N PID nodes composed on one executor, no controllers (issue 4:
   the sim <-> PID lockstep handshake with physics and PID, nothing else);
 - ``swarm``: the whole graph through ``swarm_up`` (sim, metrics, and per drone relay,
-  controller, PID), composed in one process or one process per node.
+  controller, PID), composed in one process or one process per node;
+- ``realtime``: the whole graph composed, real-time clock: the latency from the simulator's
+  publication of a state to each drone's motor command for it, the tick rate the simulator
+  sustains, PID periods missed (a tick more than 1.5 periods after the previous one).
 
 Reports the real-time factor (sim time / wall time of the episode), CPU seconds per simulated
 second of every process involved, and the peak resident memory of the largest process.
@@ -59,6 +62,49 @@ def hover_worker(n, duration, executor_kind):
     rclpy.shutdown()
 
 
+def realtime_worker(n, duration, executor_kind):
+    """Compose the whole graph in real-time mode; print latency and timing as one JSON line."""
+    import numpy as np
+    import rclpy
+
+    from swarm_sim.bringup import ComposedGraph, plan_graph
+    from swarm_sim.node_main import make_executor
+    from swarm_sim.resources import scenario_path
+    from swarm_sim.scenario import load_scenario
+
+    rclpy.init()
+    path = scenario_path('deployment')
+    scenario = load_scenario(path, {'n_drones': n, 'clock': 'realtime', 'duration_s': duration})
+    specs = plan_graph(path, scenario, 'gnn')
+    # No recorder in this process: the simulator waits for relays and metrics only.
+    specs[0] = type(specs[0])(**{**specs[0].__dict__, 'params': tuple(
+        (k, n + 1 if k == 'min_state_subscribers' else v) for k, v in specs[0].params)})
+    executor = make_executor(executor_kind)
+    graph = ComposedGraph(specs, executor)
+    graph.start()
+    sim = next(node for spec, node in graph.nodes.items() if spec.executable == 'sim_node')
+    while not sim.finished:
+        executor.spin_once(timeout_sec=0.05)
+    latency = np.array(sim.latencies) * 1e3
+    intervals = np.array(sim.tick_intervals)
+    period = 1.0 / scenario.pid_hz
+    print(json.dumps({
+        'latency_ms_median': float(np.median(latency)),
+        'latency_ms_p99': float(np.percentile(latency, 99)),
+        'missed_periods': int((intervals > 1.5 * period).sum()),
+        'tick_hz': float(1.0 / intervals.mean()), 'late_inputs': int(sim.late_inputs.sum())}))
+    graph.stop()
+    rclpy.shutdown()
+
+
+def run_realtime(n, duration, executor_kind):
+    out = subprocess.run([sys.executable, __file__, '_realtime', str(n), str(duration),
+                          executor_kind], capture_output=True, text=True, timeout=1800)
+    if out.returncode:
+        raise RuntimeError(out.stderr[-2000:])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def run_hover(n, duration, executor_kind):
     out = subprocess.run([sys.executable, __file__, '_hover', str(n), str(duration),
                           executor_kind], capture_output=True, text=True, timeout=1800)
@@ -95,11 +141,12 @@ def stats(values):
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] == '_hover':
-        hover_worker(int(argv[1]), float(argv[2]), argv[3])
+    if argv and argv[0] in ('_hover', '_realtime'):
+        worker = hover_worker if argv[0] == '_hover' else realtime_worker
+        worker(int(argv[1]), float(argv[2]), argv[3])
         return 0
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('case', choices=('hover', 'swarm'))
+    parser.add_argument('case', choices=('hover', 'swarm', 'realtime'))
     parser.add_argument('--drones', nargs='+', type=int, default=[1, 5, 20])
     parser.add_argument('--mode', nargs='+', choices=('composed', 'processes'),
                         default=['composed'], help='swarm: how the nodes run')
@@ -111,7 +158,21 @@ def main(argv=None):
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     results = []
-    for mode in (args.mode if args.case == 'swarm' else ['composed']):
+    if args.case == 'realtime':
+        for n in args.drones:
+            runs = [run_realtime(n, args.duration, args.executor) for _ in range(args.repeats)]
+            entry = {'case': 'realtime', 'mode': 'composed', 'drones': n,
+                     'executor': args.executor, 'controller': 'gnn', 'repeats': args.repeats,
+                     **{k: stats([r[k] for r in runs]) for k in runs[0]}}
+            results.append(entry)
+            print(f'realtime  composed  N={n:3d}: odom->rpm latency median '
+                  f'{entry["latency_ms_median"]["median"]:.2f} ms, p99 '
+                  f'{entry["latency_ms_p99"]["median"]:.2f} ms, ticks at '
+                  f'{entry["tick_hz"]["median"]:.1f} Hz, missed periods '
+                  f'{entry["missed_periods"]["max"]}, late inputs '
+                  f'{entry["late_inputs"]["max"]}', flush=True)
+    for mode in (args.mode if args.case == 'swarm' else ['composed'] if args.case == 'hover'
+                 else []):
         for n in args.drones:
             runs = [run_hover(n, args.duration, args.executor) if args.case == 'hover' else
                     run_swarm(n, mode, args.controller, args.duration, args.executor)

@@ -18,6 +18,7 @@ In both modes a drone whose last command is older than ``motor_timeout_s`` of si
 rotors stopped (a dead flight stack does not hover).
 """
 
+from collections import deque
 import time
 
 from nav_msgs.msg import Odometry
@@ -138,6 +139,11 @@ class SimNode(Node):
         self.ids = np.arange(self.n, dtype=np.int32)
         self.late_inputs = np.zeros(self.n, dtype=np.int64)
         self.rejected_inputs = 0
+        # Wall-clock health: odom-to-command latency of each drone's answer to the state just
+        # published [s], and the intervals between realtime ticks [s] (late ticks miss periods).
+        self.latencies = deque(maxlen=100_000)
+        self.tick_intervals = deque(maxlen=100_000)
+        self._last_tick = None
         self.live = np.ones(self.n, dtype=bool)
         self._odom_msgs = [Odometry() for _ in range(self.n)]
         for i, msg in enumerate(self._odom_msgs):
@@ -197,6 +203,8 @@ class SimNode(Node):
         if self.lockstep and msg.step != self.step:
             return  # a duplicate of an earlier step
         self.rpm[i] = np.clip(rpm, 0.0, self.physics.params.max_rpm)
+        if msg.step == self.step and not self.received[i]:
+            self.latencies.append(time.monotonic() - self._last_publish)
         self.last_command_step[i] = msg.step
         self.received[i] = True
         if self.lockstep and self._started and not self.finished and self._all_received():
@@ -218,6 +226,10 @@ class SimNode(Node):
         if self.finished:
             return
         if not self.lockstep:
+            now = time.monotonic()
+            if self._last_tick is not None:
+                self.tick_intervals.append(now - self._last_tick)
+            self._last_tick = now
             self._advance()
             return
         now = time.monotonic()
