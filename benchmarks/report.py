@@ -46,11 +46,22 @@ def markdown(results):
     if graph:
         lines += ['| ROS graph, lockstep | N | real-time factor | CPU s per sim s | '
                   'peak RSS [MB] |', '|---|---|---|---|---|']
-        for row in graph:
+        for row in (r for r in graph if r['case'] != 'realtime'):
             what = 'sim + PIDs (hover), composed' if row['case'] == 'hover' else \
                 f'whole graph ({row["controller"]}), {row["mode"]}'
             lines.append(f'| {what} | {row["drones"]} | {_fmt(row["rtf"], "x")} | '
                          f'{_fmt(row["cpu_per_sim_s"], "", 2)} | {row["peak_rss_mb"]:.0f} |')
+        lines.append('')
+    realtime = [r for r in graph or [] if r['case'] == 'realtime']
+    if realtime:
+        lines += ['| real time, whole graph (gnn), composed | N | odom->rpm median [ms] | '
+                  'p99 [ms] | tick rate [Hz] | missed PID periods | late inputs |',
+                  '|---|---|---|---|---|---|---|']
+        for row in realtime:
+            lines.append(f'| | {row["drones"]} | {_fmt(row["latency_ms_median"], "", 2)} | '
+                         f'{_fmt(row["latency_ms_p99"], "", 1)} | '
+                         f'{row["tick_hz"]["median"]:.1f} | {row["missed_periods"]["max"]} | '
+                         f'{row["late_inputs"]["max"]} |')
         lines.append('')
     gnn = results.get('gnn')
     if gnn:
