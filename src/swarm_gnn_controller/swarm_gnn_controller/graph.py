@@ -1,0 +1,246 @@
+"""Graph and feature construction for the swarm GNN (no ROS, no learning).
+
+The swarm is described by padded arrays; the graph is dense and typed:
+
+* receivers are boids (the only dynamic entities), ``N`` per swarm;
+* each receiver has three sender sets, one per edge kind (thesis Chapter 2.2):
+  ``goal -> boid`` (always present: every drone knows the goal),
+  ``obstacle -> boid`` (always present: obstacles come from the latched world description),
+  ``boid -> boid`` (only other boids within ``sensing_radius``: what a drone perceives).
+
+Every feature is receiver-relative (sender minus receiver) except the receiver's own velocity,
+so predictions are invariant to translations of the whole scene. Distances to the goal and to
+obstacles are clipped at ``far_clip`` so that a goal far outside the training distribution
+still gives a bounded, meaningful input ("the goal is far, in this direction").
+
+Shapes: ``B`` swarms (or drones, for local views), ``N`` receivers, ``K`` senders of one kind,
+``d`` spatial dimension, states are ``[position (d), velocity (d)]`` in [m] and [m/s].
+"""
+
+from dataclasses import asdict, dataclass
+from typing import NamedTuple, Optional
+
+import torch
+
+
+FEATURE_SCHEMA_VERSION = 1
+EDGE_KINDS = ('goal', 'obstacle', 'boid')
+_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """How states become graph features.
+
+    Attributes:
+        dim: spatial dimension d (2 for the planar swarm).
+        sensing_radius: boid -> boid edges exist only below this distance [m].
+        far_clip: goal and obstacle distances are clipped to this value [m].
+        output: what the network predicts per boid: ``'delta_state'`` (the change of
+            [p, v] over one step, the thesis's choice) or ``'delta_velocity'`` (the change of
+            v only; the position follows by semi-implicit Euler, p' = p + dt v').
+        dt: time step of one prediction [s].
+
+    """
+
+    dim: int = 2
+    sensing_radius: float = 2.0
+    far_clip: float = 4.0
+    output: str = 'delta_state'
+    dt: float = 0.2
+
+    def __post_init__(self):
+        """Refuse unknown output kinds and non-positive sizes."""
+        if self.output not in ('delta_state', 'delta_velocity'):
+            raise ValueError(f"output must be 'delta_state' or 'delta_velocity', "
+                             f'got {self.output!r}')
+        if self.sensing_radius <= 0 or self.far_clip <= 0 or self.dt <= 0:
+            raise ValueError('sensing_radius, far_clip and dt must be > 0')
+
+    def out_size(self) -> int:
+        """Return the size of the network output per boid."""
+        return 2 * self.dim if self.output == 'delta_state' else self.dim
+
+    def node_size(self) -> int:
+        """Return the size of the receiver feature vector."""
+        return self.dim
+
+    def edge_sizes(self) -> dict:
+        """Return the size of the edge feature vector of each edge kind."""
+        d = self.dim
+        return {'goal': 2 * d + 1, 'obstacle': 2 * d + 2, 'boid': 3 * d + 1}
+
+    def to_dict(self) -> dict:
+        """Return a plain dict (for checkpoints)."""
+        return asdict(self)
+
+
+class World(NamedTuple):
+    """Static entities of each swarm.
+
+    Attributes:
+        goal: (B, d) goal position [m].
+        obstacles: (B, M, d) obstacle centres [m].
+        obstacle_radii: (B, M) obstacle radii [m].
+        obstacle_mask: (B, M) bool, True where an obstacle exists.
+
+    """
+
+    goal: torch.Tensor
+    obstacles: torch.Tensor
+    obstacle_radii: torch.Tensor
+    obstacle_mask: torch.Tensor
+
+
+class EdgeSet(NamedTuple):
+    """Dense edges of one kind: ``features`` (B, N, K, F) and ``mask`` (B, N, K) bool."""
+
+    features: torch.Tensor
+    mask: torch.Tensor
+
+
+class Graph(NamedTuple):
+    """Receiver states (B, N, 2d), features (B, N, F_node), mask (B, N), one EdgeSet per kind."""
+
+    states: torch.Tensor
+    nodes: torch.Tensor
+    node_mask: torch.Tensor
+    edges: dict
+
+
+def _relative(recv_pos: torch.Tensor, send_pos: torch.Tensor):
+    """Return rel = send - recv, distance |rel| (..., 1) and unit vector (safe at 0)."""
+    rel = send_pos - recv_pos
+    dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
+    unit = rel / dist.clamp_min(_EPS)
+    return rel, dist, unit
+
+
+def _edge_sets(
+    cfg: FeatureConfig,
+    recv: torch.Tensor,
+    recv_mask: torch.Tensor,
+    boid_senders: torch.Tensor,
+    boid_sender_mask: torch.Tensor,
+    world: World,
+    goal_pos: torch.Tensor,
+    obstacle_pos: torch.Tensor,
+) -> dict:
+    """Build the three edge sets.
+
+    Args:
+        cfg: feature configuration.
+        recv: (B, N, 2d) receiver states.
+        recv_mask: (B, N) receivers present.
+        boid_senders: (B, N or 1, K, 2d) sender boid states as seen by each receiver.
+        boid_sender_mask: (B, N, K) sender present and not the receiver itself.
+        world: static entities (radii and masks are used from here).
+        goal_pos: (B, N or 1, 1, d) goal position as seen by each receiver.
+        obstacle_pos: (B, N or 1, M, d) obstacle centres as seen by each receiver.
+
+    """
+    d = cfg.dim
+    rp = recv[..., None, :d]  # (B, N, 1, d)
+    rv = recv[..., None, d:]
+    rmask = recv_mask[:, :, None]
+
+    rel, dist, unit = _relative(rp, goal_pos)
+    dist_c = dist.clamp_max(cfg.far_clip)
+    goal_f = torch.cat([unit * dist_c, unit, dist_c], dim=-1)
+    goal_m = rmask
+
+    rel, dist, unit = _relative(rp, obstacle_pos)
+    radii = world.obstacle_radii[:, None, :, None].expand_as(dist)
+    dist_c = dist.clamp_max(cfg.far_clip)
+    surface = (dist - radii).clamp_max(cfg.far_clip)
+    obst_f = torch.cat([unit * dist_c, unit, surface, radii], dim=-1)
+    obst_m = rmask & world.obstacle_mask[:, None, :]
+
+    rel, dist, unit = _relative(rp, boid_senders[..., :d])
+    relvel = boid_senders[..., d:] - rv
+    boid_f = torch.cat([rel, unit, dist, relvel], dim=-1)
+    boid_m = rmask & boid_sender_mask & (dist[..., 0] < cfg.sensing_radius)
+
+    return {
+        'goal': EdgeSet(goal_f, goal_m),
+        'obstacle': EdgeSet(obst_f, obst_m),
+        'boid': EdgeSet(boid_f, boid_m),
+    }
+
+
+def _perceive(x: torch.Tensor, sigma: float, generator: Optional[torch.Generator]):
+    """Return x plus Gaussian noise of std sigma (x unchanged when sigma is 0)."""
+    if sigma <= 0.0:
+        return x
+    noise = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+    return x + sigma * noise
+
+
+def build_swarm_graph(
+    cfg: FeatureConfig,
+    boids: torch.Tensor,
+    boid_mask: torch.Tensor,
+    world: World,
+    noise_sigma: float = 0.0,
+    generator: Optional[torch.Generator] = None,
+) -> Graph:
+    """Build the graph of whole swarms (every boid is a receiver).
+
+    Args:
+        cfg: feature configuration.
+        boids: (B, N, 2d) boid states [m, m/s]; padded rows are ignored.
+        boid_mask: (B, N) bool, True for real boids.
+        world: goal and obstacles.
+        noise_sigma: std of perception noise [m, m/s]: each receiver sees every other entity
+            through its own independent Gaussian channel and itself perfectly (Chapter 4.3).
+        generator: random generator for the noise.
+
+    Returns:
+        Graph with N receivers and senders goal (1), obstacles (M), boids (N, self excluded).
+
+    """
+    b, n, _ = boids.shape
+    m = world.obstacles.shape[1]
+    d = cfg.dim
+    eye = torch.eye(n, dtype=torch.bool, device=boids.device)
+    sender_mask = boid_mask[:, None, :] & ~eye  # (B, N, N)
+    if noise_sigma > 0.0:
+        senders = _perceive(boids[:, None].expand(b, n, n, 2 * d), noise_sigma, generator)
+        goal = _perceive(world.goal[:, None, None].expand(b, n, 1, d), noise_sigma, generator)
+        obst = _perceive(world.obstacles[:, None].expand(b, n, m, d), noise_sigma, generator)
+    else:
+        senders = boids[:, None]
+        goal = world.goal[:, None, None]
+        obst = world.obstacles[:, None]
+    edges = _edge_sets(cfg, boids, boid_mask, senders, sender_mask, world, goal, obst)
+    return Graph(boids, boids[..., d:], boid_mask, edges)
+
+
+def build_local_graph(
+    cfg: FeatureConfig,
+    own: torch.Tensor,
+    others: torch.Tensor,
+    others_mask: torch.Tensor,
+    world: World,
+) -> Graph:
+    """Build the graph a single drone sees: itself as the only receiver.
+
+    Args:
+        cfg: feature configuration.
+        own: (B, 2d) the drone's own state [m, m/s].
+        others: (B, K, 2d) perceived states of the other drones.
+        others_mask: (B, K) bool, True for valid rows.
+        world: goal and obstacles as perceived by the drone.
+
+    Returns:
+        Graph with N = 1 receiver; its prediction equals the one of the same drone in
+        :func:`build_swarm_graph` for the same perceived states.
+
+    """
+    d = cfg.dim
+    recv = own[:, None]
+    recv_mask = torch.ones(own.shape[0], 1, dtype=torch.bool, device=own.device)
+    edges = _edge_sets(
+        cfg, recv, recv_mask, others[:, None], others_mask[:, None], world,
+        world.goal[:, None, None], world.obstacles[:, None])
+    return Graph(recv, recv[..., d:], recv_mask, edges)

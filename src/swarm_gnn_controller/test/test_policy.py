@@ -1,0 +1,82 @@
+from conftest import make_dynamics, random_swarm
+import numpy as np
+import pytest
+import torch
+
+from swarm_gnn_controller.checkpoint import CheckpointError
+from swarm_gnn_controller.policy import GnnPolicy
+
+
+def _views(boids, world):
+    """Every drone's local view of its swarm: (B*N) rows of own, others, goal, obstacles."""
+    b, n, _ = boids.shape
+    own = boids.reshape(b * n, 4)
+    others = torch.stack([torch.cat([boids[:, :i], boids[:, i + 1:]], 1) for i in range(n)], 1)
+    rep = n
+    return (own.numpy(), others.reshape(b * n, n - 1, 4).numpy(), np.ones((b * n, n - 1), bool),
+            world.goal.repeat_interleave(rep, 0).numpy(),
+            world.obstacles.repeat_interleave(rep, 0).numpy(),
+            world.obstacle_radii.repeat_interleave(rep, 0).numpy())
+
+
+def test_command_is_velocity_plus_predicted_change():
+    dyn = make_dynamics()
+    policy = GnnPolicy(dyn, dt=0.2)
+    boids, mask, world = random_swarm(batch=2, n=4, m=1)
+    views = _views(boids, world)
+    cmd = policy.command(*views)
+    assert isinstance(cmd, np.ndarray) and cmd.shape == (8, 2)
+    with torch.no_grad():
+        delta = dyn.delta(boids, mask, world).reshape(8, 4)
+    np.testing.assert_allclose(cmd, views[0][:, 2:] + delta[:, 2:].numpy(), rtol=1e-5,
+                               atol=1e-6)
+    # The batched whole-swarm path gives the same commands.
+    np.testing.assert_allclose(policy.command_swarm(boids.numpy(), mask.numpy(),
+                                                    world.goal.numpy(), world.obstacles.numpy(),
+                                                    world.obstacle_radii.numpy()).reshape(8, 2),
+                               cmd, rtol=1e-5, atol=1e-6)
+
+
+def test_max_delta_v_clips_the_change_not_the_velocity():
+    boids, _, world = random_swarm(batch=2, n=4, m=1)
+    views = _views(boids, world)
+    free = GnnPolicy(make_dynamics(), dt=0.2).command(*views)
+    clipped = GnnPolicy(make_dynamics(), dt=0.2, max_delta_v=0.01).command(*views)
+    change = np.linalg.norm(clipped - views[0][:, 2:], axis=1)
+    assert np.all(change <= 0.01 + 1e-6)
+    np.testing.assert_allclose(
+        (clipped - views[0][:, 2:]) / change[:, None],
+        (free - views[0][:, 2:]) / np.linalg.norm(free - views[0][:, 2:], axis=1)[:, None],
+        rtol=1e-4, atol=1e-5)
+
+
+def test_lonely_drone_without_obstacles_and_torch_inputs():
+    policy = GnnPolicy(make_dynamics(), dt=0.2)
+    own = torch.tensor([[0.0, 0.0, 0.1, 0.0]])
+    cmd = policy.command(own, torch.zeros(1, 0, 4), torch.zeros(1, 0, dtype=torch.bool),
+                         torch.tensor([[3.0, 3.0]]), torch.zeros(1, 0, 2), torch.zeros(1, 0))
+    assert isinstance(cmd, torch.Tensor) and cmd.shape == (1, 2) and torch.isfinite(cmd).all()
+
+
+def test_missing_model_raises_checkpoint_error():
+    with pytest.raises(CheckpointError, match='not found'):
+        GnnPolicy.from_checkpoint('gnn_does_not_exist')
+
+
+@pytest.mark.parametrize('name', ['gnn_clean', 'gnn_noise', 'gnn_scaled'])
+def test_shipped_policy_heads_for_the_goal(name):
+    # Thesis scenario: drones at (-1, y), goal (3, 3), obstacle (1.5, 1.5) r 0.5. A drone at
+    # rest accelerates towards the goal, and still does when the goal is 30 m away.
+    policy = GnnPolicy.from_checkpoint(name)
+    ys = np.array([1.5, 1.0, 0.5, 0.0, -0.5])
+    swarm = np.stack([np.full(5, -1.0), ys, np.zeros(5), np.zeros(5)], 1)
+    for goal in (np.array([3.0, 3.0]), np.array([25.0, 20.0])):
+        own = swarm
+        others = np.stack([np.delete(swarm, i, 0) for i in range(5)])
+        cmd = policy.command(own, others, np.ones((5, 4), bool), np.tile(goal, (5, 1)),
+                             np.tile([[[1.5, 1.5]]], (5, 1, 1)), np.full((5, 1), 0.5))
+        to_goal = goal - swarm[:, :2]
+        cos = (cmd * to_goal).sum(1) / (np.linalg.norm(cmd, axis=1)
+                                        * np.linalg.norm(to_goal, axis=1))
+        assert cos.mean() > 0.8, (name, goal, cmd)
+        assert np.all(np.linalg.norm(cmd, axis=1) < 1.5)
