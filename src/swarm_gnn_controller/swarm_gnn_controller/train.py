@@ -71,6 +71,7 @@ class TrainConfig:
     far_clip: float = 4.0
     # 'delta_state' (predict the change of [p, v]) or 'delta_velocity' (p' = p + dt v').
     output: str = 'delta_state'
+    heading_frame: bool = False  # goal/obstacle offsets also in the receiver's heading frame
     # Network widths (model.ModelConfig).
     edge_hidden: list = field(default_factory=lambda: [128, 128])
     aggregate_hidden: list = field(default_factory=list)
@@ -165,7 +166,8 @@ def learning_rate(cfg: TrainConfig, stage: int, epoch_in_stage: int) -> float:
 def build_dynamics(cfg: TrainConfig, data: SwarmData, rng: np.random.Generator) -> GnnDynamics:
     """Create the model and fit its normalisation on random states of ``data``."""
     features = FeatureConfig(dim=data.dim, sensing_radius=cfg.sensing_radius,
-                             far_clip=cfg.far_clip, output=cfg.output, dt=data.dt)
+                             far_clip=cfg.far_clip, output=cfg.output, dt=data.dt,
+                             heading_frame=cfg.heading_frame)
     dyn = GnnDynamics(features, model_config_for(
         features, edge_hidden=cfg.edge_hidden, aggregate_hidden=cfg.aggregate_hidden,
         node_hidden=cfg.node_hidden, aggregation=cfg.aggregation)).to(data.boids.device)
@@ -249,6 +251,11 @@ def train(cfg: TrainConfig) -> dict:
         stages.append({'epochs': n_epochs, 'horizon': horizon,
                        'train_loss_at_end': history[-1]['train_loss'],
                        'val_single_step_at_end': history[-1]['val_single_step']})
+        if not cfg.progress:
+            print(f'train: stage {stage} (H={horizon}, {n_epochs} epochs) done after '
+                  f"{history[-1]['time_s']:.0f} s: loss {history[-1]['train_loss']:.4f}, "
+                  f"val single-step {history[-1]['val_single_step']:.4f}", file=sys.stderr,
+                  flush=True)
     bar.close()
     train_time = time.perf_counter() - t_loop
 
