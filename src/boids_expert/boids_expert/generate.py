@@ -18,6 +18,7 @@ import numpy as np
 
 from boids_expert import dataset
 from boids_expert.boids import BoidsParams, check_config_keys, read_yaml, step
+from boids_expert.cli import one_line, Parser, UsageError
 
 
 PRESETS = {'default': 'boids_default.yaml', 'thesis': 'boids_thesis.yaml'}
@@ -306,25 +307,8 @@ def generate(n_trajectories: int, steps: int, seed: int, config: GeneratorConfig
 
 # --------------------------------------------------------------------------- CLI
 
-def _one_line(exc) -> str:
-    if isinstance(exc, OSError) and exc.strerror and exc.filename:
-        return f'{exc.strerror}: {exc.filename}'
-    return ' '.join(str(exc).split())
-
-
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    """Argument parser that reports a bad argument as one ``error: ...`` line."""
-
-    def error(self, message):
-        raise _UsageError(f'{message} (see --help)')
-
-
 def _build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = Parser(
         prog='generate',
         description='Generate Boids flocking demonstrations (thesis Chapter 3.1) as an .npz '
                     'file for imitation learning.',
@@ -386,23 +370,23 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if args.trajectories < 1:
-            raise _UsageError(f'--trajectories must be >= 1, got {args.trajectories}')
+            raise UsageError(f'--trajectories must be >= 1, got {args.trajectories}')
         if args.steps < 2:
-            raise _UsageError(f'--steps must be >= 2 (a trajectory needs a next state), got '
+            raise UsageError(f'--steps must be >= 2 (a trajectory needs a next state), got '
                               f'{args.steps}')
         if args.chunk_size < 1:
-            raise _UsageError(f'--chunk-size must be >= 1, got {args.chunk_size}')
+            raise UsageError(f'--chunk-size must be >= 1, got {args.chunk_size}')
         config = _resolve_config(args)
         tmp = dataset.open_atomic(args.out)
         data = generate(args.trajectories, args.steps, args.seed, config,
                         chunk_size=args.chunk_size, progress=not args.quiet)
         dataset.save(args.out, data, tmp=tmp)
         tmp = None
-    except _UsageError as exc:
+    except UsageError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     except (ValueError, OSError) as exc:
-        print(f'error: {_one_line(exc)}', file=sys.stderr)
+        print(f'error: {one_line(exc)}', file=sys.stderr)
         return 1
     finally:
         if tmp is not None:

@@ -6,7 +6,6 @@ boid paths (start marked by a dot, end by a triangle), the goal and the obstacle
 radius, and the comfort margin dashed), seen from above. Uses matplotlib's Agg canvas only.
 """
 
-import argparse
 import math
 from pathlib import Path
 import sys
@@ -17,25 +16,11 @@ from matplotlib.patches import Circle
 import numpy as np
 
 from boids_expert import dataset
-
-
-def _one_line(exc) -> str:
-    if isinstance(exc, OSError) and exc.strerror and exc.filename:
-        return f'{exc.strerror}: {exc.filename}'
-    return ' '.join(str(exc).split())
-
-
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise _UsageError(f'{message} (see --help)')
+from boids_expert.cli import one_line, Parser, UsageError
 
 
 def _build_parser():
-    parser = _Parser(prog='plot', description='Draw Boids demonstration trajectories with goal '
+    parser = Parser(prog='plot', description='Draw Boids demonstration trajectories with goal '
                                               'and obstacles into a PNG.')
     parser.add_argument('file', type=Path, metavar='FILE.npz', help='demonstration file')
     parser.add_argument('--out', type=Path, metavar='PNG',
@@ -89,25 +74,25 @@ def main(argv=None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         if args.count < 1:
-            raise _UsageError(f'--count must be >= 1, got {args.count}')
+            raise UsageError(f'--count must be >= 1, got {args.count}')
         out = args.out if args.out is not None else args.file.with_suffix('.png')
         if out.suffix.lower() != '.png':
-            raise _UsageError(f'--out must end in .png, got {out}')
+            raise UsageError(f'--out must end in .png, got {out}')
         data = dataset.load(args.file)
         total = data.states.shape[0]
         if not 0 <= args.first < total:
-            raise _UsageError(f'--first must lie in [0, {total - 1}], got {args.first}')
+            raise UsageError(f'--first must lie in [0, {total - 1}], got {args.first}')
         indices = list(range(args.first, min(args.first + args.count, total)))
         tmp = dataset.open_atomic(out)
         fig = draw(data, indices, dpi=args.dpi)
         fig.savefig(tmp, format='png')
         dataset.commit_atomic(tmp, out)
         tmp = None
-    except _UsageError as exc:
+    except UsageError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     except (ValueError, OSError) as exc:
-        print(f'error: {_one_line(exc)}', file=sys.stderr)
+        print(f'error: {one_line(exc)}', file=sys.stderr)
         return 1
     finally:
         if tmp is not None:

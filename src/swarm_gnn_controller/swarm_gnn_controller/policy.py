@@ -66,14 +66,17 @@ class GnnPolicy:
         dtype = ref.dtype if np.issubdtype(np.asarray(ref).dtype, np.floating) else np.float32
         return result.cpu().numpy().astype(dtype, copy=False)
 
+    def _local_delta(self, own_t, others, others_mask, goal, obstacles, obstacle_radii):
+        return self.dynamics.local_delta(
+            own_t, self._tensor(others),
+            torch.as_tensor(others_mask, dtype=torch.bool, device=self.device),
+            self._world(goal, obstacles, obstacle_radii))
+
     def predict_delta(self, own, others, others_mask, goal, obstacles, obstacle_radii):
         """Return the predicted state change (B, 2d) of each drone [m, m/s] over ``dt``."""
         with torch.inference_mode():
-            own_t = self._tensor(own)
-            delta = self.dynamics.local_delta(
-                own_t, self._tensor(others),
-                torch.as_tensor(others_mask, dtype=torch.bool, device=self.device),
-                self._world(goal, obstacles, obstacle_radii))
+            delta = self._local_delta(self._tensor(own), others, others_mask, goal, obstacles,
+                                      obstacle_radii)
         return self._like(delta, own)
 
     def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):
@@ -95,10 +98,8 @@ class GnnPolicy:
         d = self.dim
         with torch.inference_mode():
             own_t = self._tensor(own)
-            delta = self.dynamics.local_delta(
-                own_t, self._tensor(others),
-                torch.as_tensor(others_mask, dtype=torch.bool, device=self.device),
-                self._world(goal, obstacles, obstacle_radii))
+            delta = self._local_delta(own_t, others, others_mask, goal, obstacles,
+                                      obstacle_radii)
             cmd = own_t[:, d:] + self._clip(delta[:, d:])
         return self._like(cmd, own)
 
