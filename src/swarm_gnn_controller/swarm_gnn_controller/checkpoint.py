@@ -10,6 +10,7 @@ A checkpoint is a ``torch.save``'d dict of plain containers and tensors only (it
     normalization                 the same statistics as lists, for humans
     dt                            time step of one prediction [s]
     train_config, metrics         how it was trained and how well it did (dicts)
+    data                          the training file: path, seed, size, generator parameters
 
 Shipped models are looked up by name (``gnn_clean``) in the installed share directory of the
 package, then in ``src/swarm_gnn_controller/models/`` of the source tree.
@@ -49,6 +50,7 @@ class Checkpoint:
     dt: float
     train_config: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
+    data: dict = field(default_factory=dict)
 
 
 def model_dirs() -> list:
@@ -82,7 +84,7 @@ def resolve(name_or_path) -> Path:
 
 
 def save_checkpoint(path, dynamics: GnnDynamics, dt: float, train_config: Optional[dict] = None,
-                    metrics: Optional[dict] = None) -> None:
+                    metrics: Optional[dict] = None, data: Optional[dict] = None) -> None:
     """Write ``dynamics`` and its metadata to ``path`` (float32 weights, CPU tensors)."""
     state = {k: v.detach().to('cpu').clone() for k, v in dynamics.state_dict().items()}
     torch.save({
@@ -96,6 +98,7 @@ def save_checkpoint(path, dynamics: GnnDynamics, dt: float, train_config: Option
         'dt': float(dt),
         'train_config': dict(train_config or {}),
         'metrics': dict(metrics or {}),
+        'data': dict(data or {}),
         'torch_version': str(torch.__version__),
     }, str(path))
 
@@ -127,4 +130,5 @@ def load_checkpoint(name_or_path, device='cpu') -> Checkpoint:
         raise CheckpointError(f'{path}: incompatible checkpoint ({reason})') from exc
     dynamics.to(device).eval()
     return Checkpoint(dynamics=dynamics, source=str(path), dt=float(raw.get('dt', 0.0)),
-                      train_config=raw.get('train_config', {}), metrics=raw.get('metrics', {}))
+                      train_config=raw.get('train_config', {}), metrics=raw.get('metrics', {}),
+                      data=raw.get('data', {}))

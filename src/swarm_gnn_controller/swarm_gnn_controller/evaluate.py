@@ -84,6 +84,15 @@ def evaluate(dyn: GnnDynamics, data: SwarmData, horizons: Sequence[int] = (1, 8,
     return result
 
 
+def expert_mismatch(trained: dict, evaluated: dict) -> str:
+    """Describe how the expert (``boids``) parameters of two data files differ ('' if not)."""
+    a, b = trained.get('boids'), evaluated.get('boids')
+    if not isinstance(a, dict) or not isinstance(b, dict):
+        return ''
+    keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    return ', '.join(f'{k} {b.get(k)} (trained on {a.get(k)})' for k in keys)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser."""
     p = argparse.ArgumentParser(prog='evaluate', description=__doc__.split('\n\n')[0])
@@ -120,6 +129,11 @@ def main(argv=None) -> int:
     result = evaluate(ckpt.dynamics, data, args.horizons, args.batch_size, args.noise_sigma,
                       args.seed)
     result = {'model': ckpt.source, 'data': args.data, 'data_seed': data.seed, **result}
+    mismatch = expert_mismatch(ckpt.data.get('params', {}), data.params)
+    if mismatch:
+        result['warning'] = ('the Boids parameters of the data differ from those of the '
+                             f'training data: {mismatch}')
+        print(f"evaluate: warning: {result['warning']}", file=sys.stderr)
     text = json.dumps(result, indent=2)
     print(text)
     if args.json:

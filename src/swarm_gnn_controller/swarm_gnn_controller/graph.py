@@ -26,6 +26,7 @@ import torch
 FEATURE_SCHEMA_VERSION = 1
 EDGE_KINDS = ('goal', 'obstacle', 'boid')
 _EPS = 1e-6
+_MIN_SPEED = 0.05  # [m/s] below this the heading-frame features fade out
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,9 @@ class FeatureConfig:
             [p, v] over one step, the thesis's choice) or ``'delta_velocity'`` (the change of
             v only; the position follows by semi-implicit Euler, p' = p + dt v').
         dt: time step of one prediction [s].
+        heading_frame: also give goal and obstacle edges the (clipped) offset in the receiver's
+            heading frame, [along, left of] the velocity direction (Boids' obstacle look-ahead
+            works in that frame); the heading fades to 0 below 0.05 m/s.
 
     """
 
@@ -48,6 +52,7 @@ class FeatureConfig:
     far_clip: float = 4.0
     output: str = 'delta_state'
     dt: float = 0.2
+    heading_frame: bool = False
 
     def __post_init__(self):
         """Refuse unknown output kinds and non-positive sizes."""
@@ -68,7 +73,8 @@ class FeatureConfig:
     def edge_sizes(self) -> dict:
         """Return the size of the edge feature vector of each edge kind."""
         d = self.dim
-        return {'goal': 2 * d + 1, 'obstacle': 2 * d + 2, 'boid': 3 * d + 1}
+        h = 2 if self.heading_frame else 0
+        return {'goal': 2 * d + 1 + h, 'obstacle': 2 * d + 2 + h, 'boid': 3 * d + 1}
 
     def to_dict(self) -> dict:
         """Return a plain dict (for checkpoints)."""
@@ -144,16 +150,24 @@ def _edge_sets(
     rv = recv[..., None, d:]
     rmask = recv_mask[:, :, None]
 
+    heading = rv / torch.linalg.vector_norm(rv, dim=-1, keepdim=True).clamp_min(_MIN_SPEED)
+
+    def in_heading_frame(vec):  # (..., d) -> (..., 2): [along, left of] the heading
+        along = (vec * heading).sum(-1, keepdim=True)
+        left = heading[..., :1] * vec[..., 1:2] - heading[..., 1:2] * vec[..., :1]
+        return [along, left] if cfg.heading_frame else []
+
     rel, dist, unit = _relative(rp, goal_pos)
     dist_c = dist.clamp_max(cfg.far_clip)
-    goal_f = torch.cat([unit * dist_c, unit, dist_c], dim=-1)
+    goal_f = torch.cat([unit * dist_c, unit, dist_c, *in_heading_frame(unit * dist_c)], dim=-1)
     goal_m = rmask
 
     rel, dist, unit = _relative(rp, obstacle_pos)
     radii = world.obstacle_radii[:, None, :, None].expand_as(dist)
     dist_c = dist.clamp_max(cfg.far_clip)
     surface = (dist - radii).clamp_max(cfg.far_clip)
-    obst_f = torch.cat([unit * dist_c, unit, surface, radii], dim=-1)
+    obst_f = torch.cat([unit * dist_c, unit, surface, radii, *in_heading_frame(unit * dist_c)],
+                       dim=-1)
     obst_m = rmask & world.obstacle_mask[:, None, :]
 
     rel, dist, unit = _relative(rp, boid_senders[..., :d])

@@ -266,16 +266,16 @@ def train(cfg: TrainConfig) -> dict:
     if test_data is not None:
         metrics['test_split'] = evaluate(dyn, test_data, cfg.eval_horizons)
     config = asdict(cfg)
-    out = Path(cfg.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(out, dyn, data.dt, train_config=config, metrics=metrics)
-    report = {
-        'checkpoint': str(out), 'config': config, 'device': str(device),
-        'data': {'file': cfg.data, 'seed': data.seed, 'trajectories': len(data),
+    data_info = {'file': cfg.data, 'seed': data.seed, 'trajectories': len(data),
                  'steps': steps, 'max_boids': int(data.boids.shape[2]), 'dt': data.dt,
                  'agent_counts': sorted(set(data.n_boids.tolist())),
-                 'split': {'train': len(train_idx), 'val': len(val_idx),
-                           'test': len(test_idx)}},
+                 'split': {'train': len(train_idx), 'val': len(val_idx), 'test': len(test_idx)},
+                 'params': data.params}
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(out, dyn, data.dt, train_config=config, metrics=metrics, data=data_info)
+    report = {
+        'checkpoint': str(out), 'config': config, 'device': str(device), 'data': data_info,
         'metrics': metrics, 'normalization': dyn.normalization_stats(), 'history': history,
         'total_time_s': time.perf_counter() - t_start,
     }

@@ -1,4 +1,5 @@
 from conftest import make_dynamics, random_swarm
+import numpy as np
 import pytest
 import torch
 
@@ -87,3 +88,23 @@ def test_local_view_ignores_masked_rows(dynamics):
         a = dynamics.local_delta(own, others, torch.ones(2, 2, dtype=torch.bool), world)
         b = dynamics.local_delta(own, junk, junk_mask, world)
     torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_heading_frame_features_are_rotation_invariant():
+    cfg = FeatureConfig(dim=2, sensing_radius=1.5, far_clip=4.0, heading_frame=True)
+    boids, mask, world = random_swarm(batch=2, n=3, m=2)
+    a = 0.7
+    rot = torch.tensor([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]], dtype=torch.float32)
+    turned = torch.cat([boids[..., :2] @ rot.T, boids[..., 2:] @ rot.T], -1)
+    world_t = World(world.goal @ rot.T, world.obstacles @ rot.T, world.obstacle_radii,
+                    world.obstacle_mask)
+    g = build_swarm_graph(cfg, boids, mask, world)
+    gt = build_swarm_graph(cfg, turned, mask, world_t)
+    for kind in ('goal', 'obstacle'):
+        assert g.edges[kind].features.shape[-1] == cfg.edge_sizes()[kind]
+        torch.testing.assert_close(gt.edges[kind].features[..., -2:],
+                                   g.edges[kind].features[..., -2:], rtol=1e-4, atol=1e-5)
+    # A drone at rest has no heading: those features vanish.
+    still = boids.clone()
+    still[..., 2:] = 0
+    assert (build_swarm_graph(cfg, still, mask, world).edges['goal'].features[..., -2:] == 0).all()
