@@ -20,8 +20,9 @@ test_fraction: 0.1      # trajectories held out for the report's test metrics
 # Graph and features
 sensing_radius: 1.5     # boid -> boid edges below this distance [m] (= Boids neighbor_radius)
 far_clip: 4.0           # goal/obstacle distances clipped here [m]
-output: delta_velocity  # predict dv; p' = p + dt (v + dv) (semi-implicit Euler)
+output: delta_velocity  # predict dv; p' = p + dt (v + dv), as the expert integrates
 rotate: false           # random rotation of each training window about z
+heading_frame: false    # goal/obstacle offsets in the heading frame too (measured: no gain)
 # Network: edge MLPs 2 x 128 per edge kind, node decoder 2 x 64 (about 66k parameters)
 edge_hidden: [128, 128]
 aggregate_hidden: []

@@ -150,12 +150,13 @@ def _edge_sets(
     rv = recv[..., None, d:]
     rmask = recv_mask[:, :, None]
 
-    heading = rv / torch.linalg.vector_norm(rv, dim=-1, keepdim=True).clamp_min(_MIN_SPEED)
-
-    def in_heading_frame(vec):  # (..., d) -> (..., 2): [along, left of] the heading
+    def in_heading_frame(vec):  # (..., d) -> [(..., 1), (..., 1)]: along, left of the heading
+        if not cfg.heading_frame:
+            return []
+        heading = rv / torch.linalg.vector_norm(rv, dim=-1, keepdim=True).clamp_min(_MIN_SPEED)
         along = (vec * heading).sum(-1, keepdim=True)
         left = heading[..., :1] * vec[..., 1:2] - heading[..., 1:2] * vec[..., :1]
-        return [along, left] if cfg.heading_frame else []
+        return [along, left]
 
     rel, dist, unit = _relative(rp, goal_pos)
     dist_c = dist.clamp_max(cfg.far_clip)

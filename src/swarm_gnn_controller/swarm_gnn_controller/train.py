@@ -55,7 +55,7 @@ class TrainConfig:
     # [horizon, epochs] per curriculum stage (Table 3.1).
     curriculum: list = field(default_factory=lambda: [list(s) for s in TABLE_3_1])
     windows_per_trajectory: int = 1
-    batch_size: int = 128
+    batch_size: int = 64
     lr: float = 1e-3
     lr_final: float = 1e-5
     # 'constant', or 'cosine_last_stage': constant, then cosine to lr_final in the last stage.
@@ -67,10 +67,10 @@ class TrainConfig:
     val_fraction: float = 0.1
     test_fraction: float = 0.1
     # Features (graph.FeatureConfig) [m].
-    sensing_radius: float = 2.0
+    sensing_radius: float = 1.5
     far_clip: float = 4.0
     # 'delta_state' (predict the change of [p, v]) or 'delta_velocity' (p' = p + dt v').
-    output: str = 'delta_state'
+    output: str = 'delta_velocity'
     heading_frame: bool = False  # goal/obstacle offsets also in the receiver's heading frame
     # Network widths (model.ModelConfig).
     edge_hidden: list = field(default_factory=lambda: [128, 128])
@@ -98,6 +98,11 @@ class TrainConfig:
             raise ValueError(f'unknown training option(s): {", ".join(unknown)}')
         cfg = cls(**values)
         cfg.curriculum = [[int(h), int(e)] for h, e in cfg.curriculum]
+        if cfg.lr_schedule not in ('constant', 'cosine_last_stage'):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine_last_stage', got "
+                             f'{cfg.lr_schedule!r}')
+        if not cfg.curriculum or any(h < 1 or e < 0 for h, e in cfg.curriculum):
+            raise ValueError('curriculum needs [horizon >= 1, epochs >= 0] stages')
         return cfg
 
 

@@ -15,7 +15,8 @@ torch.set_num_threads(1)
 DT = 0.2
 
 
-def simple_boids(n_traj=24, steps=12, min_boids=3, max_boids=5, n_obstacles=1, seed=0):
+def simple_boids(n_traj=24, steps=12, min_boids=3, max_boids=5, n_obstacles=1, seed=0,
+                 params=None):
     """Roll out a small flocking law; return arrays in the schema-1 layout."""
     rng = np.random.default_rng(seed)
     e = 1 + n_obstacles + max_boids
@@ -52,7 +53,8 @@ def simple_boids(n_traj=24, steps=12, min_boids=3, max_boids=5, n_obstacles=1, s
     return {
         'states': states, 'kinds': kinds, 'mask': mask, 'radii': radii,
         'n_boids': n_boids.astype(np.int32), 'dt': np.float64(DT), 'seed': np.int64(seed),
-        'dim': 2, 'params': np.array(json.dumps({'synthetic': True})), 'schema_version': 1,
+        'dim': 2, 'params': np.array(json.dumps(params or {'boids': {'size': 0.3}})),
+        'schema_version': 1,
     }
 
 

@@ -1,6 +1,7 @@
 import json
 from pathlib import Path
 
+from conftest import simple_boids
 import numpy as np
 import pytest
 import torch
@@ -39,6 +40,20 @@ def test_tiny_training_run_learns_and_writes_its_report(tiny_npz, tmp_path, caps
     assert set(result['per_agent_count']) == {'3', '4', '5'}
 
 
+def test_evaluate_warns_when_the_expert_differs(tiny_npz, tmp_path, capsys):
+    out = str(tmp_path / 'm.pt')
+    assert train.main(['--data', tiny_npz, '--out', out, '--curriculum', '1:1',
+                       '--no-progress']) == 0
+    assert load_checkpoint(out).data['params'] == {'boids': {'size': 0.3}}
+    other = tmp_path / 'other.npz'
+    np.savez(other, **simple_boids(params={'boids': {'size': 0.5}}))
+    capsys.readouterr()
+    assert evaluate.main(['--model', out, '--data', str(other), '--horizons', '1']) == 0
+    captured = capsys.readouterr()
+    assert 'size 0.5 (trained on 0.3)' in json.loads(captured.out)['warning']
+    assert 'warning' in captured.err
+
+
 def test_same_seed_same_model(tiny_npz, tmp_path):
     args = ['--data', tiny_npz, '--curriculum', '1:2,2:1', '--no-progress', '--threads', '1']
     for name in ('a', 'b'):
@@ -73,6 +88,10 @@ def test_shipped_configs_are_valid(name):
     cfg = TrainConfig.from_sources(str(CONFIG_DIR / f'{name}.yaml'), {})
     assert cfg.curriculum == TABLE_3_1
     assert (cfg.noise_sigma > 0) == (name == 'train_noise')
+
+
+def test_defaults_are_the_gnn_clean_recipe():
+    assert TrainConfig.from_sources(str(CONFIG_DIR / 'train_clean.yaml'), {}) == TrainConfig()
 
 
 def test_bad_data_is_one_clear_error(tmp_path, capsys):
