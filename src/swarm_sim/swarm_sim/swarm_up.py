@@ -26,6 +26,7 @@ from swarm_sim.bringup import (
     policy_factory,
     ProcessGraph,
 )
+from swarm_sim.conversions import MessageError, read_swarm_state, stamp_to_seconds
 from swarm_sim.node_main import make_executor
 from swarm_sim.noise import NoiseParams
 from swarm_sim.resources import reward_config_path, scenario_path
@@ -42,7 +43,12 @@ class UsageError(Exception):
 def build_parser():
     """Return the command-line parser of swarm_up."""
     parser = argparse.ArgumentParser(
-        prog='ros2 run swarm_sim swarm_up', description=__doc__.split('\n\n')[0],
+        prog='ros2 run swarm_sim swarm_up',
+        description='Bring up the whole swarm graph for a scenario (simulator, metrics, and per '
+                    'drone a noise relay, a controller and a PID), fly one episode and write the '
+                    'run folder (summary.json, states.npz, trajectory.png, logs/).',
+        epilog='example: ros2 run swarm_sim swarm_up --drones 5 --controller gnn --model '
+               'gnn_noise --noise 0.2 --output results/run',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument('--scenario', default='deployment',
                         help='scenario YAML: a path, or the name of an installed one')
@@ -168,8 +174,6 @@ class Supervisor:
         node.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
 
     def _on_states(self, msg):
-        from swarm_sim.conversions import MessageError, read_swarm_state
-
         if msg.step <= self.last_step or msg.step > self.max_step:
             return
         try:
@@ -187,8 +191,6 @@ class Supervisor:
                                score=k % self.score_every == 0)
 
     def _on_event(self, msg):
-        from swarm_sim.conversions import stamp_to_seconds
-
         kinds = self.events
         if msg.kind in (kinds.COLLISION_DRONE_DRONE, kinds.COLLISION_DRONE_OBSTACLE,
                         kinds.COLLISION_GROUND):
