@@ -1,0 +1,1 @@
+../src/swarm_sim/config/reward.yaml
