@@ -98,6 +98,13 @@ class ControllerNode(Node):
         if not np.all(np.isfinite(own)):
             self.rejected += 1
             return
+        if self._own is not None and t < self._own[0]:
+            # The simulator was reset: drop what is stamped after the new episode's time.
+            self._pending = self._last_cmd = None
+            if self._states is not None and self._states[0] > t:
+                self._states = None
+            if self._world is not None and self._world[0] > t:
+                self._world = None
         self._own = (t, own)
         if t % self.tick_ns:
             return

@@ -101,6 +101,9 @@ class NoiseRelayNode(Node):
     def _on_states(self, msg):
         if self._world is None or stamp_ns(msg.header.stamp) % self.tick_ns:
             return
+        if self._last is not None and msg.step < self._last[0]:
+            self.channel.reset()   # the simulator was reset: a new episode, the same noise seed
+            self._last = None
         if self._last is not None and self._last[0] == msg.step:
             self.world_pub.publish(self._last[2])   # the simulator re-sent this step
             self.states_pub.publish(self._last[1])

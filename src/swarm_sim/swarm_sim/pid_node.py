@@ -101,12 +101,16 @@ class PidNode(Node):
                 f'rejected cmd_vel ({v.tolist()} m/s at {t * 1e-9:.3f} s); rejected so far: '
                 f'{self.rejected}', throttle_duration_sec=2.0)
             return
+        if self._last is not None and t < self._last[0]:
+            self._new_episode(t)   # a command of a new episode, ahead of its odom
         self.guard.set(t, v)
         if self._pending is not None and self._pending[0] == t:
             self._answer(*self._pending)
 
     def _on_odom(self, msg):
         t = stamp_ns(msg.header.stamp)
+        if self._last is not None and t < self._last[0]:
+            self._new_episode(t)   # sim time went back: the simulator was reset
         if self._last is not None and self._last[0] == t:
             self.rpm_pub.publish(self._last[1])   # the simulator re-sent this step
             return
@@ -125,6 +129,13 @@ class PidNode(Node):
             self._pending, self._pending_since = (t, step, state), time.monotonic()
             return
         self._answer(t, step, state)
+
+    def _new_episode(self, t):
+        """Forget the previous episode (integrators, answers, setpoints stamped after ``t``)."""
+        self.pid.reset()
+        if self.guard.setpoint is not None and self.guard.setpoint[0] > t:
+            self.guard = SetpointGuard(self.cfg['setpoint_timeout_s'], self.cfg['max_speed'])
+        self._last = self._pending = None
 
     def _on_timer(self):
         now = time.monotonic()

@@ -177,14 +177,14 @@ class SimNode(Node):
         self.world_pub.publish(world)
 
     def _on_reset(self, request, response):
-        if request.n_drones not in (0, self.n) or request.scenario:
-            scenario = load_node_scenario(request.scenario or self.cfg['scenario'],
-                                          request.n_drones, self.scenario.clock)
-            if scenario.n_drones != self.n:
-                response.success = False
-                response.message = (f'cannot change the drone count from {self.n} to '
-                                    f'{scenario.n_drones} at run time; restart the simulator')
-                return response
+        # The world (drones, obstacles, topics) is built at start-up: a reset restarts the
+        # episode in it, with a new seed if asked; another world needs a new simulator.
+        if request.n_drones not in (0, self.n) or (
+                request.scenario and request.scenario != self.cfg['scenario']):
+            response.success = False
+            response.message = ('a reset keeps the scenario and the drone count; restart the '
+                                'simulator for another scenario or drone count')
+            return response
         if request.seed >= 0:
             self.scenario = self.scenario.replace(seed=int(request.seed))
         self._reset_episode()

@@ -171,3 +171,41 @@ def test_sim_node_bad_scenario_is_one_line_and_exit_2(tmp_path):
 def test_pid_node_outside_a_drone_namespace_is_a_config_error(ros_context):
     with pytest.raises(ConfigError, match='namespace'):
         PidNode(context=ros_context)
+
+
+def test_reset_service_restarts_the_episode_identically(ros_context, executor, tmp_path):
+    from swarm_msgs.srv import ResetEpisode
+
+    scenario = write_scenario(tmp_path, [[0.0, 0.0], [0.6, 0.0]], duration=1.0)
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value=scenario), Parameter('startup_timeout_s', value=2.0)])
+    # The PIDs climb from the start altitude 0.5 m to 0.8 m: integrators and held positions
+    # have state a reset must clear for the second run to repeat the first exactly.
+    pids = [PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
+        Parameter('wait_for_controller', value=False), Parameter('altitude', value=0.8)])
+        for i in range(2)]
+    probe = rclpy.create_node('reset_probe', context=ros_context)
+    runs = [{}]
+    probe.create_subscription(SwarmState, '/swarm/states',
+                              lambda m: runs[-1].setdefault(m.step, np.array(m.positions)),
+                              qos.LOCKSTEP_STATE)
+    client = probe.create_client(ResetEpisode, '/swarm/reset')
+    for node in (sim, *pids, probe):
+        executor.add_node(node)
+
+    def episode_done():
+        return sim.finished and len(runs[-1]) == 41
+
+    assert spin_until(executor, episode_done, timeout_s=60.0)
+    bad = client.call_async(ResetEpisode.Request(n_drones=3))
+    assert spin_until(executor, bad.done, timeout_s=10.0) and not bad.result().success
+    runs.append({})
+    good = client.call_async(ResetEpisode.Request(seed=-1))
+    assert spin_until(executor, good.done, timeout_s=10.0) and good.result().success
+    assert spin_until(executor, episode_done, timeout_s=60.0)
+    first, second = (np.array([run[k] for k in range(41)]).reshape(41, 2, 3) for run in runs)
+    assert first[-1, :, 2].min() > 0.6                  # they climbed
+    np.testing.assert_array_equal(first, second)        # and the reset run is the same
+    for node in (*pids, probe, sim):
+        executor.remove_node(node)
+        node.destroy_node()
