@@ -75,6 +75,7 @@ class PidNode(Node):
         self._controller_live = False
         self._controller_seen = False
         self._live_checked = 0.0
+        self._publisher_last_seen = 0.0
         state_qos = qos.state_qos(cfg['clock'])
         self.rpm_pub = self.create_publisher(MotorCommand, 'motor_rpm', qos.COMMAND)
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos)
@@ -140,8 +141,12 @@ class PidNode(Node):
     def _on_timer(self):
         now = time.monotonic()
         if now - self._live_checked > 0.2:
-            self._controller_live = self.count_publishers(self._cmd_topic) > 0
-            self._controller_seen |= self._controller_live
+            # Gone means no cmd_vel publisher for a whole second: a graph query can miss a
+            # live publisher for a moment, and not waiting changes the trajectory.
+            if self.count_publishers(self._cmd_topic) > 0:
+                self._publisher_last_seen = now
+                self._controller_seen = True
+            self._controller_live = now - self._publisher_last_seen < 1.0
             self._live_checked = now
         if self._pending is None:
             return
