@@ -14,9 +14,10 @@ SENSOR_STATE = QoSProfile(
     reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 
 #: Lockstep traffic: every step's sample must arrive, in order. The depth lets a reader that
-#: is not part of the handshake (metrics, recorder) fall 2.5 s (at 40 Hz) behind losslessly.
+#: is not part of the handshake (metrics, the bring-up's recorder) fall 1000 samples behind
+#: losslessly: at 100 a loaded 2-core machine once lost 41 states of a recorded run.
 LOCKSTEP_STATE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: Commands (velocity setpoints, rotor speeds) in both clock modes.
