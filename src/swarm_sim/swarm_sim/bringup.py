@@ -10,9 +10,11 @@ No launch files: :func:`plan_graph` lists the nodes of DESIGN.md's topic graph f
 """
 
 from dataclasses import dataclass
+import fnmatch
 from importlib.metadata import entry_points
 import os
 from pathlib import Path
+import shlex
 import signal
 import subprocess
 import time
@@ -146,27 +148,64 @@ def policy_factory(controller):
     raise LookupError(f'no policy {controller!r}: is its package installed?')
 
 
-class ProcessGraph:
-    """Every node in a process of its own; stdout/stderr of each go to ``log_dir``."""
+def parse_prefix(text):
+    """Parse ``GLOB=COMMAND`` (see :class:`ProcessGraph`) into (glob, argv); raise ValueError."""
+    glob, sep, command = text.partition('=')
+    argv = shlex.split(command)
+    if not sep or not glob or not argv:
+        raise ValueError(f'--prefix {text!r}: give GLOB=COMMAND, e.g. '
+                         "'/drone0/*=ip netns exec host1'")
+    return glob, argv
 
-    def __init__(self, specs, log_dir):
+
+class ProcessGraph:
+    """Every node in a process of its own; stdout/stderr of each go to ``log_dir``.
+
+    ``prefixes`` is a list of (glob, argv): a node whose label matches the glob (fnmatch, e.g.
+    ``/drone[01]/*``) is started as ``argv + its command``, like ``ros2 run --prefix``; the
+    first match wins. It puts nodes in other network namespaces (``ip netns exec host1``),
+    under a profiler (``py-spy record -o p.svg --``), or on a CPU (``taskset -c 1``).
+    """
+
+    def __init__(self, specs, log_dir, prefixes=()):
         self.specs = list(specs)
         self.log_dir = Path(log_dir)
+        self.prefixes = list(prefixes)
         self.processes = {}
         self.reported = set()
+        self.restarts = {}   # spec -> how often it was restarted
+        self._commands = {}
+
+    def _log_path(self, spec):
+        return self.log_dir / f'{spec.label.strip("/").replace("/", "_")}.log'
+
+    def command(self, spec):
+        """Return the argv that starts ``spec``'s node (prefix included)."""
+        argv = [executable_path(spec.package, spec.executable), *spec.ros_args()]
+        for glob, prefix in self.prefixes:
+            if fnmatch.fnmatchcase(spec.label, glob):
+                return [*prefix, *argv]
+        return argv
+
+    def _spawn(self, spec, mode):
+        env = dict(os.environ, PYTHONUNBUFFERED='1')
+        with open(self._log_path(spec), mode) as log:
+            self.processes[spec] = subprocess.Popen(
+                self._commands[spec], stdin=subprocess.DEVNULL, stdout=log,
+                stderr=subprocess.STDOUT, env=env, start_new_session=True)
 
     def start(self):
         """Start every node; raises FileNotFoundError before starting any if one is missing."""
-        commands = [(spec, [executable_path(spec.package, spec.executable), *spec.ros_args()])
-                    for spec in self.specs]
+        self._commands = {spec: self.command(spec) for spec in self.specs}
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        env = dict(os.environ, PYTHONUNBUFFERED='1')
-        for spec, command in commands:
-            log = open(self.log_dir / f'{spec.label.strip("/").replace("/", "_")}.log', 'w')
-            self.processes[spec] = subprocess.Popen(
-                command, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                env=env, start_new_session=True)
-            log.close()
+        for spec in self.specs:
+            self._spawn(spec, 'w')
+
+    def restart(self, spec):
+        """Start the node of ``spec`` again (it died); its log goes on in the same file."""
+        self.restarts[spec] = self.restarts.get(spec, 0) + 1
+        self.reported.discard(spec)
+        self._spawn(spec, 'a')
 
     def deaths(self):
         """Return the specs of nodes that exited since the last call, with their exit codes."""

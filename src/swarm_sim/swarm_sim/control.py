@@ -73,3 +73,44 @@ class SetpointGuard:
         if self.hold is None:
             self.hold = np.array(position_xy[:2], dtype=float)
         return clip_speed(HOLD_GAIN * (self.hold - position_xy[:2]), HOLD_MAX_SPEED)
+
+
+class StampGate:
+    """Orders the stamps of one input stream: in order, a duplicate, a new episode, or rejected.
+
+    A stamp older than the newest is stale, unless it is 0: the first step of a new episode
+    after a reset. A stamp more than ``max_jump_ns`` ahead of the newest is rejected unless the
+    next one follows it within ``max_jump_ns`` (the stream really moved on: a restarted source,
+    an outage); so one message from the far future cannot make every later one look stale.
+    Negative stamps are rejected.
+    """
+
+    ACCEPT, DUPLICATE, NEW_EPISODE, STALE, JUMP = 'accept', 'duplicate', 'new episode', \
+        'stale', 'jump'
+
+    def __init__(self, max_jump_ns):
+        self.max_jump_ns = int(max_jump_ns)
+        self.newest = None       # [ns] newest accepted stamp
+        self._candidate = None   # [ns] the last rejected jump, confirmed by a successor
+
+    def check(self, stamp_ns):
+        """Classify ``stamp_ns`` (int [ns]); ACCEPT and NEW_EPISODE make it the newest."""
+        t = int(stamp_ns)
+        if t < 0:
+            return self.STALE
+        if self.newest is None:
+            self.newest = t
+            return self.ACCEPT
+        if t == self.newest:
+            return self.DUPLICATE
+        if t < self.newest:
+            if t != 0:
+                return self.STALE
+            self.newest, self._candidate = 0, None
+            return self.NEW_EPISODE
+        if t - self.newest > self.max_jump_ns:
+            previous, self._candidate = self._candidate, t
+            if previous is None or not 0 < t - previous <= self.max_jump_ns:
+                return self.JUMP
+        self.newest, self._candidate = t, None
+        return self.ACCEPT

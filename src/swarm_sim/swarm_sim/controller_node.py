@@ -7,6 +7,8 @@ frame, stamped with the tick's sim time).
 
 In lockstep mode the tick waits until the observation stamped with the same sim time arrived, so
 the command depends only on that step's data; in realtime mode the latest observation is used.
+Inputs that do not decode (non-finite, lengths that do not match the ids, stale or far-future
+stamps) are rejected and counted (``/diagnostics``); a second without odom is reported.
 A policy is any object with ``command(own, others, others_mask, goal, obstacles, obstacle_radii)``
 over a leading batch axis (see :class:`boids_expert.boids.BoidsPolicy`,
 :class:`swarm_gnn_controller.policy.GnnPolicy`).
@@ -21,8 +23,15 @@ from rclpy.node import Node
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim import qos
-from swarm_sim.control import clip_speed, policy_inputs
-from swarm_sim.conversions import MessageError, read_swarm_state, read_world
+from swarm_sim.control import clip_speed, policy_inputs, StampGate
+from swarm_sim.conversions import (
+    MessageError,
+    read_odometry,
+    read_swarm_state,
+    read_world,
+    stamp_to_ns,
+)
+from swarm_sim.health import Health
 from swarm_sim.params import ConfigError, declare, Param
 
 
@@ -55,11 +64,6 @@ def check_rates(pid_hz, ctrl_hz):
                           'whose ratio is an integer (defaults 40 and 5)')
 
 
-def stamp_ns(stamp):
-    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 class ControllerNode(Node):
     """Base of the per-drone controllers; subclasses give ``PARAMS`` and ``make_policy``."""
 
@@ -74,8 +78,8 @@ class ControllerNode(Node):
         self.lockstep = cfg['clock'] == 'lockstep'
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.policy = self.make_policy(cfg)
-        self.rejected = 0
         self.ticks = 0
+        self._stamps = StampGate(max_jump_ns=1_000_000_000)
         self._own = None            # (stamp_ns, (4,) x, y, vx, vy)
         self._pending = None        # stamp_ns of the tick waiting for its observation
         self._states = None         # (stamp_ns, SwarmStateArrays)
@@ -86,26 +90,35 @@ class ControllerNode(Node):
         self.create_subscription(SwarmState, 'observed_states', self._on_states, state_qos)
         self.create_subscription(World, 'observed_world', self._on_world, state_qos)
         self.cmd_pub = self.create_publisher(TwistStamped, 'cmd_vel', qos.COMMAND)
+        self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)
 
     def make_policy(self, cfg):
         """Return the policy object; implemented by the concrete controller nodes."""
         raise NotImplementedError
 
+    @property
+    def rejected(self):
+        """Inputs rejected so far (odom, observed states and world)."""
+        return self.health.rejected
+
     def _on_odom(self, msg):
-        t = stamp_ns(msg.header.stamp)
-        own = np.array([msg.pose.pose.position.x, msg.pose.pose.position.y,
-                        msg.twist.twist.linear.x, msg.twist.twist.linear.y])
-        if not np.all(np.isfinite(own)):
-            self.rejected += 1
-            return
-        if self._own is not None and t < self._own[0]:
+        try:
+            odom = read_odometry(msg)
+        except MessageError as error:
+            return self.health.reject('odom', str(error))
+        t = odom.stamp_ns
+        order = self._stamps.check(t)
+        if order in (StampGate.STALE, StampGate.JUMP):
+            return self.health.reject('odom', f'stamp {t * 1e-9:.3f} s is {order}')
+        self.health.fed()
+        if order == StampGate.NEW_EPISODE:
             # The simulator was reset: drop what is stamped after the new episode's time.
             self._pending = self._last_cmd = None
             if self._states is not None and self._states[0] > t:
                 self._states = None
             if self._world is not None and self._world[0] > t:
                 self._world = None
-        self._own = (t, own)
+        self._own = (t, np.array([*odom.position[:2], *odom.velocity[:2]]))
         if t % self.tick_ns:
             return
         if self._last_cmd is not None and self._last_cmd[0] == t:
@@ -116,18 +129,22 @@ class ControllerNode(Node):
 
     def _on_states(self, msg):
         try:
-            self._states = (stamp_ns(msg.header.stamp), read_swarm_state(msg))
-        except MessageError:
-            self.rejected += 1
-            return
+            states = read_swarm_state(msg)
+        except MessageError as error:
+            return self.health.reject('observed_states', str(error))
+        t = stamp_to_ns(msg.header.stamp)
+        if self._own is not None and t > self._own[0] + 1_000_000_000:
+            return self.health.reject('observed_states', f'stamped {t * 1e-9:.3f} s, over a '
+                                                         'second ahead of odom')
+        self._states = (t, states)
         self._try_act()
 
     def _on_world(self, msg):
         try:
-            self._world = (stamp_ns(msg.header.stamp), read_world(msg))
-        except MessageError:
-            self.rejected += 1
-            return
+            world = read_world(msg)
+        except MessageError as error:
+            return self.health.reject('observed_world', str(error))
+        self._world = (stamp_to_ns(msg.header.stamp), world)
         self._try_act()
 
     def _try_act(self):

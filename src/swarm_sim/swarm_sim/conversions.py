@@ -142,3 +142,57 @@ def read_world(msg):
         obstacle_shapes=shapes,
         arena_min=np.array([msg.arena_min.x, msg.arena_min.y, msg.arena_min.z]),
         arena_max=np.array([msg.arena_max.x, msg.arena_max.y, msg.arena_max.z]))
+
+
+def stamp_to_ns(stamp):
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+@dataclass(frozen=True)
+class OdometryArrays:
+    """Decoded ``nav_msgs/Odometry`` of one drone."""
+
+    stamp_ns: int            # [ns] sim time
+    position: np.ndarray     # (3,) [m]
+    quaternion: np.ndarray   # (4,) x, y, z, w, unit norm
+    velocity: np.ndarray     # (3,) [m/s]
+
+
+def read_odometry(msg):
+    """Decode an ``Odometry`` message into :class:`OdometryArrays`; raise MessageError.
+
+    Rejects non-finite numbers and an orientation that is far from a unit quaternion (its norm
+    outside 0.5..1.5; a nearly unit one is normalised).
+    """
+    p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
+    position = np.array([p.x, p.y, p.z])
+    quaternion = np.array([q.x, q.y, q.z, q.w])
+    velocity = np.array([v.x, v.y, v.z])
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))
+            and np.all(np.isfinite(velocity))):
+        raise MessageError('odometry contains non-finite values')
+    norm = float(np.linalg.norm(quaternion))
+    if not 0.5 < norm < 1.5:
+        raise MessageError(f'orientation is not a unit quaternion (norm {norm:.3g})')
+    return OdometryArrays(stamp_to_ns(msg.header.stamp), position, quaternion / norm, velocity)
+
+
+def read_velocity_setpoint(msg, max_speed):
+    """Return (stamp_ns, (2,) [m/s]) of a ``TwistStamped`` setpoint; raise MessageError.
+
+    Rejects non-finite components and a horizontal speed above ``max_speed`` [m/s].
+    """
+    v = np.array([msg.twist.linear.x, msg.twist.linear.y])
+    if not np.all(np.isfinite(v)):
+        raise MessageError('non-finite velocity setpoint')
+    speed = float(np.hypot(*v))
+    if speed > max_speed:
+        raise MessageError(f'setpoint speed {speed:.3g} m/s is above {max_speed:g} m/s')
+    return stamp_to_ns(msg.header.stamp), v
+
+
+def check_ids(state, n):
+    """Raise MessageError unless the decoded ``state`` holds drones 0..n-1, in that order."""
+    if not np.array_equal(state.ids, np.arange(n)):
+        raise MessageError(f'ids {state.ids.tolist()[:8]} are not the {n} drones 0..{n - 1}')

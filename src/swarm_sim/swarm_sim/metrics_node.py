@@ -13,6 +13,7 @@ from rclpy.node import Node
 from swarm_msgs.msg import SwarmEvent, SwarmMetrics, SwarmState, World
 from swarm_sim import qos
 from swarm_sim.conversions import (
+    check_ids,
     MessageError,
     read_swarm_state,
     read_world,
@@ -20,6 +21,7 @@ from swarm_sim.conversions import (
     to_float64_array,
     to_int32_array,
 )
+from swarm_sim.health import Health
 from swarm_sim.node_main import run_node
 from swarm_sim.params import ConfigError, declare, Param
 from swarm_sim.resources import reward_config_path
@@ -56,18 +58,24 @@ class MetricsNode(Node):
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
         self.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
         self._last_step = -1
+        self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
 
     def _on_world(self, msg):
         try:
             self._world = read_world(msg)
-        except MessageError:
-            return
+        except MessageError as error:
+            return self.health.reject('/swarm/world', str(error))
         self.metrics = None
 
     def _on_event(self, msg):
         if msg.kind == SwarmEvent.EPISODE_START:
             self.metrics, self._last_step = None, -1
         elif msg.kind in COLLISIONS and self.metrics is not None:
+            known = self.metrics.drones
+            if msg.drone_id not in known or (msg.kind == SwarmEvent.COLLISION_DRONE_DRONE
+                                             and msg.other_id not in known):
+                return self.health.reject('/swarm/events', f'collision of unknown drones '
+                                                           f'{msg.drone_id}, {msg.other_id}')
             other = msg.other_id if msg.kind == SwarmEvent.COLLISION_DRONE_DRONE else None
             self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id, other)
 
@@ -76,8 +84,10 @@ class MetricsNode(Node):
             return
         try:
             state = read_swarm_state(msg)
-        except MessageError:
-            return
+            check_ids(state, state.ids.size if self.metrics is None else len(self.metrics.ids))
+        except MessageError as error:
+            return self.health.reject('/swarm/states', str(error))
+        self.health.fed()
         world = self._world
         if self.metrics is None:
             self.metrics = EpisodeMetrics(self.reward, state.ids, world.goal,

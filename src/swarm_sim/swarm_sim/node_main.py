@@ -1,10 +1,12 @@
 """The one node lifecycle of the stack (Jazzy idiom), with ``--help`` and clean error lines."""
 
 import os
+import signal
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from swarm_sim.params import ConfigError, help_text
@@ -27,14 +29,19 @@ def run_node(node_class, args=None, prog=None):
         print(f'error: unexpected arguments {user_args}; parameters are given as '
               '--ros-args -p NAME:=VALUE (see --help)', file=sys.stderr)
         return 2
-    rclpy.init(args=argv)
+    # SIGINT / SIGTERM end the loop below between callbacks: rclpy's own handler raises
+    # KeyboardInterrupt inside whatever callback runs, which the executor logs as FATAL.
+    stop = []
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
     node = executor = None
     try:
         node = node_class()
         executor = make_executor(os.environ.get('SWARM_EXECUTOR', 'events'))
         executor.add_node(node)
         # A loop of spin_once: EventsExecutor.spin() has been seen to stall here.
-        while rclpy.ok():
+        while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)
     except ConfigError as error:
         print(f'error: {error}', file=sys.stderr)

@@ -18,14 +18,17 @@ from rclpy.node import Node
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim import qos
-from swarm_sim.controller_node import check_rates, drone_id_from, stamp_ns
+from swarm_sim.control import StampGate
+from swarm_sim.controller_node import check_rates, drone_id_from
 from swarm_sim.conversions import (
     fill_swarm_state,
     fill_world,
     MessageError,
     read_swarm_state,
     read_world,
+    stamp_to_ns,
 )
+from swarm_sim.health import Health
 from swarm_sim.node_main import run_node
 from swarm_sim.noise import MODELS, NoiseChannel, NoiseParams
 from swarm_sim.params import ConfigError, declare, Param, validating_callback
@@ -75,14 +78,15 @@ class NoiseRelayNode(Node):
             raise ConfigError(str(error)) from None
         self.channel = NoiseChannel(params, cfg['seed'], self.drone_id)
         self.tick_ns = 1_000_000_000 // cfg['publish_hz']
-        self.rejected = 0
         self._world = None
         self._last = None   # (step, states msg, world msg) of the latest publication
+        self._stamps = StampGate(max_jump_ns=1_000_000_000)
         state_qos = qos.state_qos(cfg['clock'])
         self.states_pub = self.create_publisher(SwarmState, 'observed_states', state_qos)
         self.world_pub = self.create_publisher(World, 'observed_world', state_qos)
         self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
+        self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
         self.add_on_set_parameters_callback(
             validating_callback(NOISE_PARAMS, self._apply_noise_changes))
 
@@ -94,26 +98,33 @@ class NoiseRelayNode(Node):
         try:
             self._world = read_world(msg)
         except MessageError as error:
-            self.rejected += 1
-            self.get_logger().warning(f'rejected /swarm/world: {error}',
-                                      throttle_duration_sec=5.0)
+            self.health.reject('/swarm/world', str(error))
+
+    @property
+    def rejected(self):
+        """Inputs rejected so far (swarm states and world)."""
+        return self.health.rejected
 
     def _on_states(self, msg):
-        if self._world is None or stamp_ns(msg.header.stamp) % self.tick_ns:
-            return
-        if self._last is not None and msg.step < self._last[0]:
-            self.channel.reset()   # the simulator was reset: a new episode, the same noise seed
-            self._last = None
-        if self._last is not None and self._last[0] == msg.step:
-            self.world_pub.publish(self._last[2])   # the simulator re-sent this step
-            self.states_pub.publish(self._last[1])
+        t = stamp_to_ns(msg.header.stamp)
+        if self._world is None or t % self.tick_ns:
+            self.health.fed()
             return
         try:
             truth = read_swarm_state(msg)
         except MessageError as error:
-            self.rejected += 1
-            self.get_logger().warning(f'rejected /swarm/states: {error}',
-                                      throttle_duration_sec=5.0)
+            return self.health.reject('/swarm/states', str(error))
+        order = self._stamps.check(t)
+        if order in (StampGate.STALE, StampGate.JUMP):
+            return self.health.reject('/swarm/states', f'stamp {t * 1e-9:.3f} s is {order}')
+        self.health.fed()
+        if order == StampGate.NEW_EPISODE:
+            self.channel.reset()   # the simulator was reset: a new episode, the same noise seed
+            self._last = None
+        if order == StampGate.DUPLICATE and self._last is not None and \
+                self._last[0] == msg.step:
+            self.world_pub.publish(self._last[2])   # the simulator re-sent this step
+            self.states_pub.publish(self._last[1])
             return
         world = self._world
         obs = self.channel.observe(truth.ids, truth.position, truth.velocity, world.goal,

@@ -11,7 +11,10 @@ In lockstep mode, on controller ticks the PID waits for the ``cmd_vel`` stamped 
 Failsafes: a setpoint older than ``setpoint_timeout_s`` of sim time means hover in place (hold
 the position where the failsafe engaged); a non-finite setpoint, one faster than
 ``reject_speed`` or one stamped in the future is rejected, counted and logged (rate-limited),
-never applied; the applied speed is clamped to ``max_speed``.
+never applied; the applied speed is clamped to ``max_speed``. Odometry that is not finite,
+whose orientation is no unit quaternion, or whose stamp is stale or jumps more than a second
+ahead is rejected and counted too (``/diagnostics``); sim time going back to 0 is a new
+episode. After a second without odom the node says the simulator is silent.
 """
 
 import time
@@ -25,8 +28,10 @@ from rclpy.node import Node
 
 from swarm_msgs.msg import MotorCommand, World
 from swarm_sim import qos
-from swarm_sim.control import SetpointGuard
-from swarm_sim.controller_node import check_rates, drone_id_from, stamp_ns
+from swarm_sim.control import SetpointGuard, StampGate
+from swarm_sim.controller_node import check_rates, drone_id_from
+from swarm_sim.conversions import MessageError, read_odometry, read_velocity_setpoint
+from swarm_sim.health import Health
 from swarm_sim.node_main import run_node
 from swarm_sim.params import declare, Param
 from swarm_sim.pid import VelocityPid
@@ -66,8 +71,9 @@ class PidNode(Node):
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.pid = VelocityPid(1, pid_hz=cfg['pid_hz'])
         self.altitude = cfg['altitude'] or None
-        self.rejected = 0
         self.late = 0
+        self._controller_unresponsive = False
+        self._stamps = StampGate(max_jump_ns=1_000_000_000)
         self.guard = SetpointGuard(cfg['setpoint_timeout_s'], cfg['max_speed'])
         self._pending = None        # (stamp_ns, step, state) waiting for its tick's cmd_vel
         self._pending_since = 0.0
@@ -81,6 +87,7 @@ class PidNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos)
         self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
         self._cmd_topic = self.resolve_topic_name('cmd_vel')
+        self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)
         self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
         if self.lockstep:
             self.create_timer(0.05, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -90,39 +97,51 @@ class PidNode(Node):
             self.altitude = float(msg.altitude)
 
     def _on_cmd(self, msg):
-        t = stamp_ns(msg.header.stamp)
-        v = np.array([msg.twist.linear.x, msg.twist.linear.y])
+        try:
+            t, v = read_velocity_setpoint(msg, self.cfg['reject_speed'])
+        except MessageError as error:
+            return self.health.reject('cmd_vel', str(error))
         newest = self._last[0] if self._last else 0
         if self._pending:
             newest = max(newest, self._pending[0])
-        if not np.all(np.isfinite(v)) or np.hypot(*v) > self.cfg['reject_speed'] or \
-                t > newest + self.tick_ns:
-            self.rejected += 1
-            self.get_logger().warning(
-                f'rejected cmd_vel ({v.tolist()} m/s at {t * 1e-9:.3f} s); rejected so far: '
-                f'{self.rejected}', throttle_duration_sec=2.0)
-            return
-        if self._last is not None and t < self._last[0]:
+        if t > newest + self.tick_ns:
+            return self.health.reject('cmd_vel', f'stamped {t * 1e-9:.3f} s, ahead of the '
+                                                 f'newest odom ({newest * 1e-9:.3f} s)')
+        if t == 0 and self._last is not None and self._last[0] > 0:
             self._new_episode(t)   # a command of a new episode, ahead of its odom
+        elif self.guard.setpoint is not None and t < self.guard.setpoint[0]:
+            return self.health.reject('cmd_vel', f'stamped {t * 1e-9:.3f} s, older than the '
+                                                 'setpoint in use')
+        self._controller_unresponsive = False
         self.guard.set(t, v)
         if self._pending is not None and self._pending[0] == t:
             self._answer(*self._pending)
 
     def _on_odom(self, msg):
-        t = stamp_ns(msg.header.stamp)
-        if self._last is not None and t < self._last[0]:
-            self._new_episode(t)   # sim time went back: the simulator was reset
-        if self._last is not None and self._last[0] == t:
-            self.rpm_pub.publish(self._last[1])   # the simulator re-sent this step
-            return
-        p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
-        state = SimpleNamespace(position=np.array([[p.x, p.y, p.z]]),
-                                quaternion=np.array([[q.x, q.y, q.z, q.w]]),
-                                velocity=np.array([[v.x, v.y, v.z]]))
+        try:
+            odom = read_odometry(msg)
+        except MessageError as error:
+            return self.health.reject('odom', str(error))
+        t = odom.stamp_ns
+        order = self._stamps.check(t)
+        if order in (StampGate.STALE, StampGate.JUMP):
+            return self.health.reject('odom', f'stamp {t * 1e-9:.3f} s is {order}')
+        self.health.fed()
+        if order == StampGate.NEW_EPISODE:
+            self._new_episode(t)   # sim time went back to 0: the simulator was reset
+        if order == StampGate.DUPLICATE:
+            if self._last is not None and self._last[0] == t:
+                self.rpm_pub.publish(self._last[1])   # the simulator re-sent this step
+                return
+            if self._pending is not None and self._pending[0] == t:
+                return   # still waiting for this tick's setpoint: the wait goes on
+        state = SimpleNamespace(position=odom.position[None], quaternion=odom.quaternion[None],
+                                velocity=odom.velocity[None])
         step = round(t * self.cfg['pid_hz'] / 1e9)
         # Wait for a live controller, and at start-up for one not discovered yet; a controller
-        # that was seen and is gone is not waited for (the failsafe takes over).
-        expect = self.cfg['wait_for_controller'] and (
+        # that was seen and is gone, or let a tick time out, is not waited for (the failsafe
+        # takes over) until it sends a setpoint again.
+        expect = self.cfg['wait_for_controller'] and not self._controller_unresponsive and (
             self._controller_live or not self._controller_seen)
         waiting = (self.lockstep and t % self.tick_ns == 0 and expect
                    and (self.guard.setpoint is None or self.guard.setpoint[0] != t))
@@ -131,8 +150,15 @@ class PidNode(Node):
             return
         self._answer(t, step, state)
 
+    @property
+    def rejected(self):
+        """Inputs rejected so far (odom and cmd_vel)."""
+        return self.health.rejected
+
     def _new_episode(self, t):
         """Forget the previous episode (integrators, answers, setpoints stamped after ``t``)."""
+        self._stamps.newest = t
+        self._controller_unresponsive = False
         self.pid.reset()
         if self.guard.setpoint is not None and self.guard.setpoint[0] > t:
             self.guard = SetpointGuard(self.cfg['setpoint_timeout_s'], self.cfg['max_speed'])
@@ -152,7 +178,14 @@ class PidNode(Node):
             return
         gone = self._controller_seen and not self._controller_live
         if gone or now - self._pending_since > self.cfg['cmd_wait_timeout_s']:
+            if not gone:
+                self._controller_unresponsive = True
+                self.get_logger().warning(
+                    f"no cmd_vel for {self._pending[0] * 1e-9:.3f} s within "
+                    f"{self.cfg['cmd_wait_timeout_s']:g} s: hovering on the failsafe, not "
+                    'waiting for the controller until it sends again')
             self.late += 1
+            self.health.count('late answers')
             self._answer(*self._pending)
 
     def _answer(self, t, step, state):

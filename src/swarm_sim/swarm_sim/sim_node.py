@@ -11,11 +11,16 @@ Clock modes (DESIGN.md "Time and lockstep"):
   ``MotorCommand`` for step k arrived, applies them and advances. A drone is live while its
   ``motor_rpm`` topic has a publisher. When no command arrives within ``resend_s`` the state is
   published again (reliable topics drop what is sent before a subscriber matched); after
-  ``lockstep_timeout_s`` the step advances anyway and the missing drones count late inputs.
+  ``lockstep_timeout_s`` the step advances anyway, the missing drones count late inputs and
+  are not waited for again until they answer (a hung PID costs one timeout, not one per step).
 - ``realtime``: a wall-clock timer advances one PID period per tick with the latest commands.
 
 In both modes a drone whose last command is older than ``motor_timeout_s`` of sim time gets its
-rotors stopped (a dead flight stack does not hover).
+rotors stopped (a dead flight stack does not hover). Commands with another drone's id,
+non-finite speeds, a step ahead of the simulator or older than the drone's last command are
+rejected and counted (``/diagnostics``). Once the episode ended the last state is re-published
+every ``resend_s``: a heartbeat, so that the nodes can tell an ended episode from a dead
+simulator.
 """
 
 from collections import deque
@@ -31,6 +36,7 @@ from swarm_msgs.msg import MotorCommand, SwarmEvent, SwarmState, World
 from swarm_msgs.srv import ResetEpisode
 from swarm_sim import qos
 from swarm_sim.conversions import fill_swarm_state, fill_world, seconds_to_stamp
+from swarm_sim.health import Health
 from swarm_sim.node_main import run_node
 from swarm_sim.params import ConfigError, declare, Param
 from swarm_sim.physics import DRONE_DRONE, DRONE_GROUND, SwarmPhysics
@@ -138,7 +144,9 @@ class SimNode(Node):
 
         self.ids = np.arange(self.n, dtype=np.int32)
         self.late_inputs = np.zeros(self.n, dtype=np.int64)
-        self.rejected_inputs = 0
+        self.health = Health(self)
+        # Lockstep: a drone that let a step time out is not waited for until it answers again.
+        self.unresponsive = np.zeros(self.n, dtype=bool)
         # Wall-clock health: odom-to-command latency of each drone's answer to the state just
         # published [s], and the intervals between realtime ticks [s] (late ticks miss periods).
         self.latencies = deque(maxlen=100_000)
@@ -170,6 +178,7 @@ class SimNode(Node):
         self.received = np.zeros(self.n, dtype=bool)
         self.collided = np.zeros(self.n, dtype=bool)
         self.at_goal = np.zeros(self.n, dtype=bool)
+        self.unresponsive[:] = False
         self.finished = False
         self._step_started = time.monotonic()
         self._last_publish = 0.0
@@ -195,13 +204,29 @@ class SimNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
 
+    @property
+    def rejected_inputs(self):
+        """Motor commands rejected so far (wrong drone id, non-finite, future or stale step)."""
+        return self.health.rejected
+
     def _on_rpm(self, i, msg):
         rpm = np.asarray(msg.rpm, dtype=float)
-        if msg.drone_id != i or not np.all(np.isfinite(rpm)) or msg.step > self.step:
-            self.rejected_inputs += 1
-            return
+        topic = self.rpm_topics[i]
+        if msg.drone_id != i:
+            return self.health.reject(topic, f'drone_id {msg.drone_id} on drone {i} topic')
+        if not np.all(np.isfinite(rpm)):
+            return self.health.reject(topic, 'non-finite rotor speeds')
+        if msg.step > self.step:
+            return self.health.reject(topic, f'step {msg.step} is ahead of the simulator '
+                                             f'({self.step})')
+        if self.unresponsive[i] and msg.step >= self.step - 1:
+            self.unresponsive[i] = False
+            self.get_logger().info(f'drone {i} answers again: waiting for it again')
         if self.lockstep and msg.step != self.step:
             return  # a duplicate of an earlier step
+        if msg.step < self.last_command_step[i]:
+            return self.health.reject(topic, f'step {msg.step} is older than the last command '
+                                             f'({self.last_command_step[i]})')
         self.rpm[i] = np.clip(rpm, 0.0, self.physics.params.max_rpm)
         if msg.step == self.step and not self.received[i]:
             self.latencies.append(time.monotonic() - self._last_publish)
@@ -211,7 +236,7 @@ class SimNode(Node):
             self._advance()
 
     def _all_received(self):
-        return bool(np.all(self.received | ~self.live))
+        return bool(np.all(self.received | ~self.live | self.unresponsive))
 
     # -- time -------------------------------------------------------------------------------
 
@@ -224,6 +249,10 @@ class SimNode(Node):
                 self._publish_state()
             return
         if self.finished:
+            # A heartbeat: the last state again, so that the nodes can tell an episode that
+            # ended from a simulator that is gone (they warn after a second of silence).
+            if time.monotonic() - self._last_publish > self.cfg['resend_s']:
+                self._publish_state()
             return
         if not self.lockstep:
             now = time.monotonic()
@@ -240,6 +269,12 @@ class SimNode(Node):
         if self._all_received():
             self._advance()
         elif now - self._step_started > self.scenario.lockstep_timeout_s:
+            slow = ~self.received & self.live & ~self.unresponsive
+            self.unresponsive |= slow
+            self.get_logger().warning(
+                f'drones {np.flatnonzero(slow).tolist()} sent no motor command for step '
+                f'{self.step} within {self.scenario.lockstep_timeout_s:g} s: not waiting for '
+                'them until they answer again')
             self._advance()
         elif now - self._last_publish > self.cfg['resend_s']:
             self._publish_state()

@@ -22,11 +22,12 @@ import numpy as np
 from swarm_sim.bringup import (
     ComposedGraph,
     CONTROLLERS,
+    parse_prefix,
     plan_graph,
     policy_factory,
     ProcessGraph,
 )
-from swarm_sim.conversions import MessageError, read_swarm_state, stamp_to_seconds
+from swarm_sim.conversions import check_ids, MessageError, read_swarm_state, stamp_to_seconds
 from swarm_sim.node_main import make_executor
 from swarm_sim.noise import NoiseParams
 from swarm_sim.resources import reward_config_path, scenario_path
@@ -63,6 +64,9 @@ def build_parser():
     parser.add_argument('--noise', type=float, default=0.0,
                         help='Gaussian sigma on what each drone perceives of the others, the '
                              'goal and the obstacles [m, m/s]')
+    parser.add_argument('--dropout', type=float, default=0.0,
+                        help="probability that a relay does not refresh a drone's observation "
+                             '(it keeps the last one, as a lossy radio would)')
     parser.add_argument('--seed', type=int, default=None, help="seed; default the scenario's")
     parser.add_argument('--duration', type=float, default=None,
                         help="episode length [s sim time]; default the scenario's")
@@ -79,6 +83,13 @@ def build_parser():
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
                         help="this process's executor: rclpy's EventsExecutor or the "
                              'SingleThreadedExecutor')
+    parser.add_argument('--respawn', type=int, default=0, metavar='K',
+                        help='restart a per-drone node (relay, controller, PID) that dies, up '
+                             "to K times each, as a launch file's respawn would; 0: never")
+    parser.add_argument('--prefix', action='append', default=[], metavar='GLOB=COMMAND',
+                        help="process per node: start the nodes whose name matches GLOB under "
+                             "COMMAND, e.g. '/drone[01]/*=ip netns exec host1' or "
+                             "'/sim=taskset -c 0'; repeatable, the first match wins")
     parser.add_argument('--quiet', action='store_true', help='no live progress')
     return parser
 
@@ -89,6 +100,17 @@ def _check_args(args):
                          '(0 keeps the scenario)')
     if not math.isfinite(args.noise) or args.noise < 0:
         raise UsageError(f'--noise {args.noise}: a sigma must be a finite number >= 0')
+    if not 0.0 <= args.dropout <= 1.0:
+        raise UsageError(f'--dropout {args.dropout}: give a probability between 0 and 1')
+    if args.respawn < 0:
+        raise UsageError(f'--respawn {args.respawn}: give a count >= 0')
+    if args.prefix and (args.compose or args.transport == 'inproc'):
+        raise UsageError('--prefix applies to one process per node: drop --compose and '
+                         '--transport inproc')
+    try:
+        args.prefixes = [parse_prefix(text) for text in args.prefix]
+    except ValueError as error:
+        raise UsageError(str(error)) from None
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f'--duration {args.duration}: give a positive number of seconds')
     if args.seed is not None and args.seed < 0:
@@ -127,21 +149,25 @@ def _summary_base(args, scenario, model, transport):
         'n_drones': scenario.n_drones, 'controller': args.controller, 'model': model,
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
-        'noise': asdict(NoiseParams.uniform_sigma(args.noise)), 'scenario': scenario.name,
+        'noise': asdict(_noise(args)), 'scenario': scenario.name,
     }
+
+
+def _noise(args):
+    return NoiseParams.uniform_sigma(args.noise, dropout=args.dropout)
 
 
 def run_inproc(args, scenario, model, policy, reward):
     """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
     from swarm_sim.episode import run_episode
 
-    result = run_episode(scenario, policy, NoiseParams.uniform_sigma(args.noise),
-                         reward=reward)
+    result = run_episode(scenario, policy, _noise(args), reward=reward)
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
                'real_time_factor': sim_time / max(result.wall_time_s, 1e-9), 'late_inputs': 0,
-               'node_deaths': [], 'missing_states': 0, 'completed': True}
+               'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
+               'missing_states': 0, 'completed': True}
     return summary, result.t, result.position, result.velocity
 
 
@@ -166,6 +192,7 @@ class Supervisor:
         self.velocity = np.full((self.max_step + 1, n, 3), np.nan)
         self.last_step = -1
         self.late_inputs = 0
+        self.rejected = 0   # states and events that did not decode or name unknown drones
         self.ended = False
         self.first_state_wall = None
         self.events = SwarmEvent
@@ -178,7 +205,9 @@ class Supervisor:
             return
         try:
             state = read_swarm_state(msg)
+            check_ids(state, self.scenario.n_drones)
         except MessageError:
+            self.rejected += 1
             return
         if self.first_state_wall is None:
             self.first_state_wall = time.monotonic()
@@ -195,6 +224,10 @@ class Supervisor:
         if msg.kind in (kinds.COLLISION_DRONE_DRONE, kinds.COLLISION_DRONE_OBSTACLE,
                         kinds.COLLISION_GROUND):
             other = msg.other_id if msg.kind == kinds.COLLISION_DRONE_DRONE else None
+            if msg.drone_id not in self.metrics.drones or (
+                    other is not None and other not in self.metrics.drones):
+                self.rejected += 1
+                return
             self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id, other)
         elif msg.kind == kinds.LATE_INPUT:
             self.late_inputs += 1
@@ -211,8 +244,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
     """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
     import rclpy
 
-    specs = plan_graph(scenario_file, scenario, args.controller, model,
-                       NoiseParams.uniform_sigma(args.noise), scenario.seed)
+    specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
+                       scenario.seed)
     rclpy.init(args=['swarm_up'])
     node = rclpy.create_node('swarm_up')
     executor = make_executor(args.executor)
@@ -227,8 +260,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
     if args.compose:
         graph = ComposedGraph(specs, executor)
     else:
-        graph = ProcessGraph(specs, Path(args.output) / 'logs')
-    deaths, failure = [], None
+        graph = ProcessGraph(specs, Path(args.output) / 'logs', args.prefixes)
+    deaths, restarts, failure = [], [], None
     progress = _Progress(scenario, quiet=args.quiet)
     started = time.monotonic()
     try:
@@ -254,6 +287,13 @@ def run_ros(args, scenario_file, scenario, model, reward):
                 if spec.executable == 'sim_node':
                     failure = f'the simulator ({spec.label}) died; see its log in ' \
                               f'{Path(args.output) / "logs"}'
+                elif spec.drone_id is not None and \
+                        graph.restarts.get(spec, 0) < args.respawn:
+                    graph.restart(spec)
+                    restarts.append({'node': spec.label,
+                                     'sim_time_s': deaths[-1]['sim_time_s']})
+                    progress.log(f'restarted {spec.label} (restart '
+                                 f'{graph.restarts[spec]} of at most {args.respawn})')
             if failure:
                 break
             if now - started > args.timeout:
@@ -277,6 +317,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
                'sim_time_s': sim_time, 'wall_time_s': wall,
                'real_time_factor': sim_time / max(wall, 1e-9),
                'late_inputs': supervisor.late_inputs, 'node_deaths': deaths,
+               'node_restarts': restarts, 'rejected_messages': supervisor.rejected,
                'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
                                      .sum()),
                'completed': failure is None}
