@@ -33,6 +33,7 @@ setup(
             'swarm_up = swarm_sim.swarm_up:main',
             'inject = swarm_sim.inject:main',
             'experiment = swarm_sim.experiment:main',
+            'flood = swarm_sim.flood:main',
         ],
         # Node classes, for composing several in one process (swarm_sim.bringup).
         'swarm_stack.nodes': [

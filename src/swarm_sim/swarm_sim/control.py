@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from swarm_sim.conversions import MessageError
+
 
 HOLD_GAIN = 1.0        # [1/s] failsafe position hold: v = HOLD_GAIN * (hold - p)
 HOLD_MAX_SPEED = 0.5   # [m/s]
@@ -114,3 +116,25 @@ class StampGate:
                 return self.JUMP
         self.newest, self._candidate = t, None
         return self.ACCEPT
+
+
+class IdGuard:
+    """The drone ids of one state stream: the first accepted set holds until a new episode.
+
+    A message that names other drones (an unknown id, one missing, another order) is garbage in
+    a swarm whose size is fixed per simulator run.
+    """
+
+    def __init__(self):
+        self.ids = None
+
+    def check(self, ids, new_episode=False):
+        """Raise MessageError if ``ids`` differ from the stream's ids.
+
+        The first ids, and a new episode's, become the stream's.
+        """
+        if self.ids is None or new_episode:
+            self.ids = np.array(ids, copy=True)
+        elif not np.array_equal(ids, self.ids):
+            raise MessageError(f"ids {np.asarray(ids).tolist()[:8]} are not the swarm's "
+                               f'{self.ids.tolist()[:8]}')

@@ -6,7 +6,10 @@ policy for a velocity setpoint and publishes ``cmd_vel`` (``geometry_msgs/TwistS
 frame, stamped with the tick's sim time).
 
 In lockstep mode the tick waits until the observation stamped with the same sim time arrived, so
-the command depends only on that step's data; in realtime mode the latest observation is used.
+the command depends only on that step's data; in realtime mode it waits for it at most
+``observation_wait_s``, then acts on the newest observation (acting at once on the previous
+tick's would make every decision one controller period stale: the observation comes through the
+relay, a hop behind odom).
 Inputs that do not decode (non-finite, lengths that do not match the ids, stale or far-future
 stamps) are rejected and counted (``/diagnostics``); a second without odom is reported.
 A policy is any object with ``command(own, others, others_mask, goal, obstacles, obstacle_radii)``
@@ -19,11 +22,12 @@ import re
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim import qos
-from swarm_sim.control import clip_speed, policy_inputs, StampGate
+from swarm_sim.control import clip_speed, IdGuard, policy_inputs, StampGate
 from swarm_sim.conversions import (
     MessageError,
     read_odometry,
@@ -43,6 +47,10 @@ COMMON_PARAMS = [
     Param('ctrl_hz', 5, 'controller rate [Hz]; must divide pid_hz', 1, 1_000),
     Param('max_speed', 1.5, 'clip of the commanded horizontal speed [m/s]; 0 disables', 0.0,
           20.0),
+    Param('observation_wait_s', 0.05,
+          "realtime: longest wait on a tick for the relay's observation of that tick before "
+          'acting on the newest one [s wall]; the observation takes one hop more than odom',
+          0.0, 1.0),
 ]
 
 
@@ -80,6 +88,7 @@ class ControllerNode(Node):
         self.policy = self.make_policy(cfg)
         self.ticks = 0
         self._stamps = StampGate(max_jump_ns=1_000_000_000)
+        self._ids = IdGuard()
         self._own = None            # (stamp_ns, (4,) x, y, vx, vy)
         self._pending = None        # stamp_ns of the tick waiting for its observation
         self._states = None         # (stamp_ns, SwarmStateArrays)
@@ -91,6 +100,11 @@ class ControllerNode(Node):
         self.create_subscription(World, 'observed_world', self._on_world, state_qos)
         self.cmd_pub = self.create_publisher(TwistStamped, 'cmd_vel', qos.COMMAND)
         self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)
+        self._wait_timer = None   # realtime: one shot per tick, reset when a tick is pending
+        if not self.lockstep and cfg['observation_wait_s'] > 0:
+            self._wait_timer = self.create_timer(cfg['observation_wait_s'], self._on_wait_timer,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._wait_timer.cancel()
 
     def make_policy(self, cfg):
         """Return the policy object; implemented by the concrete controller nodes."""
@@ -125,7 +139,9 @@ class ControllerNode(Node):
             self.cmd_pub.publish(self._last_cmd[1])  # the simulator re-sent this step
             return
         self._pending = t
-        self._try_act()
+        if self._wait_timer is not None:
+            self._wait_timer.reset()
+        self._try_act(timed_out=self._wait_timer is None)
 
     def _on_states(self, msg):
         try:
@@ -136,6 +152,10 @@ class ControllerNode(Node):
         if self._own is not None and t > self._own[0] + 1_000_000_000:
             return self.health.reject('observed_states', f'stamped {t * 1e-9:.3f} s, over a '
                                                          'second ahead of odom')
+        try:
+            self._ids.check(states.ids, new_episode=t == 0)
+        except MessageError as error:
+            return self.health.reject('observed_states', str(error))
         self._states = (t, states)
         self._try_act()
 
@@ -147,13 +167,20 @@ class ControllerNode(Node):
         self._world = (stamp_to_ns(msg.header.stamp), world)
         self._try_act()
 
-    def _try_act(self):
+    def _on_wait_timer(self):
+        self._wait_timer.cancel()
+        self._try_act(timed_out=True)
+
+    def _try_act(self, timed_out=False):
         t = self._pending
         if t is None or self._states is None or self._world is None:
             return
-        if self.lockstep and (self._states[0] != t or self._world[0] != t):
+        current = self._states[0] == t and self._world[0] == t
+        if not current and (self.lockstep or not timed_out):
             return
         self._pending = None
+        if self._wait_timer is not None:
+            self._wait_timer.cancel()
         states, world = self._states[1], self._world[1]
         velocity = self.policy.command(**policy_inputs(
             self.drone_id, self._own[1], states.ids, states.position, states.velocity,

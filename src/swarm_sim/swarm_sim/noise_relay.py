@@ -18,7 +18,7 @@ from rclpy.node import Node
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim import qos
-from swarm_sim.control import StampGate
+from swarm_sim.control import IdGuard, StampGate
 from swarm_sim.controller_node import check_rates, drone_id_from
 from swarm_sim.conversions import (
     fill_swarm_state,
@@ -81,6 +81,7 @@ class NoiseRelayNode(Node):
         self._world = None
         self._last = None   # (step, states msg, world msg) of the latest publication
         self._stamps = StampGate(max_jump_ns=1_000_000_000)
+        self._ids = IdGuard()
         state_qos = qos.state_qos(cfg['clock'])
         self.states_pub = self.create_publisher(SwarmState, 'observed_states', state_qos)
         self.world_pub = self.create_publisher(World, 'observed_world', state_qos)
@@ -117,6 +118,10 @@ class NoiseRelayNode(Node):
         order = self._stamps.check(t)
         if order in (StampGate.STALE, StampGate.JUMP):
             return self.health.reject('/swarm/states', f'stamp {t * 1e-9:.3f} s is {order}')
+        try:
+            self._ids.check(truth.ids, new_episode=order == StampGate.NEW_EPISODE)
+        except MessageError as error:
+            return self.health.reject('/swarm/states', str(error))
         self.health.fed()
         if order == StampGate.NEW_EPISODE:
             self.channel.reset()   # the simulator was reset: a new episode, the same noise seed
