@@ -316,8 +316,11 @@ def _write_atomic(path: Path, write) -> None:
     """Call ``write(tmp)`` on a temporary file next to ``path``, then rename it over ``path``."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix=path.suffix)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; keep it readable
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -407,6 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--pretrain-episodes', type=int, default=None,
                    help='value pre-training episodes, policy frozen (default 160)')
     p.add_argument('--n-envs', type=int, default=None, help='episodes per update (default 16)')
+    p.add_argument('--end-on-collision', action=argparse.BooleanOptionalAction, default=None,
+                   help='end an episode at its first contact (default) or fly to the timeout')
     p.add_argument('--noise-sigma', type=float, default=None,
                    help='training perception noise [m, m/s] (default 0.7)')
     p.add_argument('--eval-episodes', type=int, default=None,
