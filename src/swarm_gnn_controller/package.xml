@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>swarm_msgs</exec_depend>
   <exec_depend>swarm_sim</exec_depend>
+  <exec_depend>boids_expert</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

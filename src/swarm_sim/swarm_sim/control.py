@@ -82,40 +82,56 @@ class StampGate:
 
     A stamp older than the newest is stale, unless it is 0: the first step of a new episode
     after a reset. A stamp more than ``max_jump_ns`` ahead of the newest is rejected unless the
-    next one follows it within ``max_jump_ns`` (the stream really moved on: a restarted source,
-    an outage); so one message from the far future cannot make every later one look stale.
-    Negative stamps are rejected.
+    next one follows it within ``max_jump_ns``. Either way the gate follows the stream when it
+    really moved (a restarted source, an outage, a garbage stamp taken as the newest): stale
+    stamps that keep increasing for ``max_jump_ns`` take over. So one garbage message costs at
+    most ``max_jump_ns`` worth of good ones, wherever it comes. Negative stamps, and with
+    ``period_ns`` stamps that are not a multiple of it (off the stream's time grid), are
+    rejected.
     """
 
-    ACCEPT, DUPLICATE, NEW_EPISODE, STALE, JUMP = 'accept', 'duplicate', 'new episode', \
-        'stale', 'jump'
+    ACCEPT, DUPLICATE, NEW_EPISODE, STALE, JUMP, OFF_GRID = 'accept', 'duplicate', \
+        'new episode', 'stale', 'jump', 'off the time grid'
+    REJECTED = (STALE, JUMP, OFF_GRID)
 
-    def __init__(self, max_jump_ns):
+    def __init__(self, max_jump_ns, period_ns=None):
         self.max_jump_ns = int(max_jump_ns)
+        self.period_ns = period_ns
         self.newest = None       # [ns] newest accepted stamp
         self._candidate = None   # [ns] the last rejected jump, confirmed by a successor
+        self._behind = None      # [first, last] of increasing stale stamps [ns]
+
+    def _take(self, t, result):
+        self.newest, self._candidate, self._behind = t, None, None
+        return result
 
     def check(self, stamp_ns):
         """Classify ``stamp_ns`` (int [ns]); ACCEPT and NEW_EPISODE make it the newest."""
         t = int(stamp_ns)
         if t < 0:
             return self.STALE
+        if self.period_ns and t % self.period_ns:
+            return self.OFF_GRID
         if self.newest is None:
-            self.newest = t
-            return self.ACCEPT
+            return self._take(t, self.ACCEPT)
         if t == self.newest:
             return self.DUPLICATE
         if t < self.newest:
-            if t != 0:
-                return self.STALE
-            self.newest, self._candidate = 0, None
-            return self.NEW_EPISODE
+            if t == 0:
+                return self._take(0, self.NEW_EPISODE)
+            behind = self._behind
+            if behind is not None and 0 < t - behind[1] <= self.max_jump_ns:
+                behind[1] = t
+                if t - behind[0] >= self.max_jump_ns:
+                    return self._take(t, self.ACCEPT)
+            else:
+                self._behind = [t, t]
+            return self.STALE
         if t - self.newest > self.max_jump_ns:
             previous, self._candidate = self._candidate, t
             if previous is None or not 0 < t - previous <= self.max_jump_ns:
                 return self.JUMP
-        self.newest, self._candidate = t, None
-        return self.ACCEPT
+        return self._take(t, self.ACCEPT)
 
 
 class IdGuard:

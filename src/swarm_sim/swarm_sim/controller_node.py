@@ -66,7 +66,11 @@ def drone_id_from(node, configured):
 
 
 def check_rates(pid_hz, ctrl_hz):
-    """Raise ConfigError unless ``ctrl_hz`` divides ``pid_hz``."""
+    """Raise ConfigError unless ``ctrl_hz`` divides ``pid_hz`` and both periods are whole ns."""
+    for name, rate in (('pid_hz', pid_hz), ('ctrl_hz', ctrl_hz)):
+        if 1_000_000_000 % rate:
+            raise ConfigError(f'{name}={rate} has no whole-nanosecond period: use a rate that '
+                              'divides 1e9 (e.g. 40, 50, 100, 200, 250)')
     if pid_hz % ctrl_hz:
         raise ConfigError(f'ctrl_hz={ctrl_hz} does not divide pid_hz={pid_hz}: choose rates '
                           'whose ratio is an integer (defaults 40 and 5)')
@@ -87,7 +91,7 @@ class ControllerNode(Node):
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.policy = self.make_policy(cfg)
         self.ticks = 0
-        self._stamps = StampGate(max_jump_ns=1_000_000_000)
+        self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self._ids = IdGuard()
         self._own = None            # (stamp_ns, (4,) x, y, vx, vy)
         self._pending = None        # stamp_ns of the tick waiting for its observation
@@ -122,7 +126,7 @@ class ControllerNode(Node):
             return self.health.reject('odom', str(error))
         t = odom.stamp_ns
         order = self._stamps.check(t)
-        if order in (StampGate.STALE, StampGate.JUMP):
+        if order in StampGate.REJECTED:
             return self.health.reject('odom', f'stamp {t * 1e-9:.3f} s is {order}')
         self.health.fed()
         if order == StampGate.NEW_EPISODE:
@@ -149,6 +153,9 @@ class ControllerNode(Node):
         except MessageError as error:
             return self.health.reject('observed_states', str(error))
         t = stamp_to_ns(msg.header.stamp)
+        if t % self.tick_ns:
+            return self.health.reject('observed_states', f'stamped {t * 1e-9:.4f} s, not on a '
+                                                         'controller tick')
         if self._own is not None and t > self._own[0] + 1_000_000_000:
             return self.health.reject('observed_states', f'stamped {t * 1e-9:.3f} s, over a '
                                                          'second ahead of odom')
@@ -164,7 +171,11 @@ class ControllerNode(Node):
             world = read_world(msg)
         except MessageError as error:
             return self.health.reject('observed_world', str(error))
-        self._world = (stamp_to_ns(msg.header.stamp), world)
+        t = stamp_to_ns(msg.header.stamp)
+        if t % self.tick_ns:
+            return self.health.reject('observed_world', f'stamped {t * 1e-9:.4f} s, not on a '
+                                                        'controller tick')
+        self._world = (t, world)
         self._try_act()
 
     def _on_wait_timer(self):

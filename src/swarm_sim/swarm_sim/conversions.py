@@ -172,7 +172,8 @@ def read_odometry(msg):
     if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))
             and np.all(np.isfinite(velocity))):
         raise MessageError('odometry contains non-finite values')
-    norm = float(np.linalg.norm(quaternion))
+    with np.errstate(over='ignore'):
+        norm = float(np.linalg.norm(quaternion))
     if not 0.5 < norm < 1.5:
         raise MessageError(f'orientation is not a unit quaternion (norm {norm:.3g})')
     return OdometryArrays(stamp_to_ns(msg.header.stamp), position, quaternion / norm, velocity)

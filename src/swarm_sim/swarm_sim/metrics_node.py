@@ -54,7 +54,8 @@ class MetricsNode(Node):
         self._world = None
         self.pub = self.create_publisher(SwarmMetrics, '/swarm/metrics', qos.EVENTS)
         state_qos = qos.state_qos(cfg['clock'])
-        self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
+        self.create_subscription(World, '/swarm/world', self._on_world,
+                                 qos.LATCHED_READER)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
         self.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
         self._last_step = -1

@@ -80,12 +80,13 @@ class NoiseRelayNode(Node):
         self.tick_ns = 1_000_000_000 // cfg['publish_hz']
         self._world = None
         self._last = None   # (step, states msg, world msg) of the latest publication
-        self._stamps = StampGate(max_jump_ns=1_000_000_000)
+        self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self._ids = IdGuard()
         state_qos = qos.state_qos(cfg['clock'])
         self.states_pub = self.create_publisher(SwarmState, 'observed_states', state_qos)
         self.world_pub = self.create_publisher(World, 'observed_world', state_qos)
-        self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
+        self.create_subscription(World, '/swarm/world', self._on_world,
+                                 qos.LATCHED_READER)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
         self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
         self.add_on_set_parameters_callback(
@@ -116,7 +117,7 @@ class NoiseRelayNode(Node):
         except MessageError as error:
             return self.health.reject('/swarm/states', str(error))
         order = self._stamps.check(t)
-        if order in (StampGate.STALE, StampGate.JUMP):
+        if order in StampGate.REJECTED:
             return self.health.reject('/swarm/states', f'stamp {t * 1e-9:.3f} s is {order}')
         try:
             self._ids.check(truth.ids, new_episode=order == StampGate.NEW_EPISODE)

@@ -73,7 +73,7 @@ class PidNode(Node):
         self.altitude = cfg['altitude'] or None
         self.late = 0
         self._controller_unresponsive = False
-        self._stamps = StampGate(max_jump_ns=1_000_000_000)
+        self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self.guard = SetpointGuard(cfg['setpoint_timeout_s'], cfg['max_speed'])
         self._pending = None        # (stamp_ns, step, state) waiting for its tick's cmd_vel
         self._pending_since = 0.0
@@ -88,7 +88,8 @@ class PidNode(Node):
         self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
         self._cmd_topic = self.resolve_topic_name('cmd_vel')
         self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)
-        self.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED)
+        self.create_subscription(World, '/swarm/world', self._on_world,
+                                 qos.LATCHED_READER)
         if self.lockstep:
             self.create_timer(0.05, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -101,6 +102,9 @@ class PidNode(Node):
             t, v = read_velocity_setpoint(msg, self.cfg['reject_speed'])
         except MessageError as error:
             return self.health.reject('cmd_vel', str(error))
+        if t % self.tick_ns:
+            return self.health.reject('cmd_vel', f'stamped {t * 1e-9:.4f} s, not on a '
+                                                 'controller tick')
         newest = self._last[0] if self._last else 0
         if self._pending:
             newest = max(newest, self._pending[0])
@@ -124,7 +128,7 @@ class PidNode(Node):
             return self.health.reject('odom', str(error))
         t = odom.stamp_ns
         order = self._stamps.check(t)
-        if order in (StampGate.STALE, StampGate.JUMP):
+        if order in StampGate.REJECTED:
             return self.health.reject('odom', f'stamp {t * 1e-9:.3f} s is {order}')
         self.health.fed()
         if order == StampGate.NEW_EPISODE:

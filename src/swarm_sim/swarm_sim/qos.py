@@ -30,6 +30,12 @@ LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: Readers of a latched topic: the same, with room for a burst from other writers (garbage
+#: on the topic) not to evict the one good sample before the callback takes it.
+LATCHED_READER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: Discrete events and metrics: few, all of them wanted.
 EVENTS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,

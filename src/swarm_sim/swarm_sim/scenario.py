@@ -389,6 +389,11 @@ def _validate(s: Scenario) -> None:
     if s.pid_hz % s.ctrl_hz:
         raise ValueError(f'ctrl_hz: {s.ctrl_hz} Hz does not divide pid_hz {s.pid_hz} Hz '
                          '(PID steps per controller step must be a whole number)')
+    for key in ('pid_hz', 'ctrl_hz'):
+        if 1_000_000_000 % getattr(s, key):
+            raise ValueError(f'{key}: {getattr(s, key)} Hz has no whole-nanosecond period '
+                             '(stamps are integer nanoseconds): use a rate that divides 1e9, '
+                             'e.g. 40, 50, 100, 200, 250')
     if s.clock not in CLOCK_MODES:
         raise ValueError(f'clock: must be one of {", ".join(CLOCK_MODES)}, got {_show(s.clock)}')
     for key in ('lockstep_timeout_s', 'duration_s', 'goal_tolerance'):

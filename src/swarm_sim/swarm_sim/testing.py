@@ -44,6 +44,17 @@ def spin_until(executor, condition, timeout_s=10.0):
     return condition()
 
 
+def write_scenario(tmp_path, starts, duration=2.0, **extra):
+    """Write a lockstep scenario with drones at ``starts`` ([[x, y], ...]); return its path."""
+    lines = [f'n_drones: {len(starts)}', f'start_positions: {starts}', 'altitude: 0.5',
+             'goal: [3.0, 3.0]', f'duration_s: {duration}', 'clock: lockstep',
+             'lockstep_timeout_s: 0.3']
+    lines += [f'{k}: {v}' for k, v in extra.items()]
+    path = tmp_path / 'scenario.yaml'
+    path.write_text('\n'.join(lines) + '\n')
+    return str(path)
+
+
 def sample_world():
     """Return the deployment scenario's world as :class:`WorldArrays` (for tests)."""
     import numpy as np

@@ -15,17 +15,7 @@ from swarm_sim.noise_relay import NoiseRelayNode
 from swarm_sim.params import ConfigError
 from swarm_sim.pid_node import PidNode
 from swarm_sim.sim_node import SimNode
-from swarm_sim.testing import spin_until
-
-
-def write_scenario(tmp_path, starts, duration=2.0, **extra):
-    lines = [f'n_drones: {len(starts)}', f'start_positions: {starts}', 'altitude: 0.5',
-             'goal: [3.0, 3.0]', f'duration_s: {duration}', 'clock: lockstep',
-             'lockstep_timeout_s: 0.3']
-    lines += [f'{k}: {v}' for k, v in extra.items()]
-    path = tmp_path / 'scenario.yaml'
-    path.write_text('\n'.join(lines) + '\n')
-    return str(path)
+from swarm_sim.testing import spin_until, write_scenario
 
 
 THREE = [[-1.0, 1.0], [-1.0, 0.5], [-1.0, 0.0]]
