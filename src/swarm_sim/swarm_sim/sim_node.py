@@ -245,6 +245,7 @@ class SimNode(Node):
             if self._ready() or time.monotonic() > self._startup_deadline:
                 self._started = True
                 self._step_started = time.monotonic()
+                self.get_logger().info(f'episode started (seed {self.scenario.seed})')
                 self._event(SwarmEvent.EPISODE_START, detail=f'seed {self.scenario.seed}')
                 self._publish_state()
             return

@@ -37,6 +37,10 @@ from swarm_sim.scenario import load_scenario, MAX_DRONES
 from swarm_sim.world import world_arrays
 
 
+#: Wall seconds between the simulator's death and stopping the other nodes.
+SIM_DEATH_GRACE_S = 1.5
+
+
 class UsageError(Exception):
     """Bad command line or configuration: one line for the user, exit status 2."""
 
@@ -166,6 +170,7 @@ def run_inproc(args, scenario, model, policy, reward):
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
                'real_time_factor': sim_time / max(result.wall_time_s, 1e-9), 'late_inputs': 0,
+               'late_inputs_per_drone': [0] * scenario.n_drones,
                'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
                'missing_states': 0, 'completed': True}
     return summary, result.t, result.position, result.velocity
@@ -192,6 +197,7 @@ class Supervisor:
         self.velocity = np.full((self.max_step + 1, n, 3), np.nan)
         self.last_step = -1
         self.late_inputs = 0
+        self.late_per_drone = [0] * scenario.n_drones
         self.rejected = 0   # states and events that did not decode or name unknown drones
         self.ended = False
         self.first_state_wall = None
@@ -231,6 +237,8 @@ class Supervisor:
             self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id, other)
         elif msg.kind == kinds.LATE_INPUT:
             self.late_inputs += 1
+            if 0 <= msg.drone_id < len(self.late_per_drone):
+                self.late_per_drone[msg.drone_id] += 1
         elif msg.kind == kinds.EPISODE_END:
             self.ended = True
 
@@ -293,8 +301,14 @@ def run_ros(args, scenario_file, scenario, model, reward):
                     restarts.append({'node': spec.label,
                                      'sim_time_s': deaths[-1]['sim_time_s']})
                     progress.log(f'restarted {spec.label} (restart '
-                                 f'{graph.restarts[spec]} of at most {args.respawn})')
+                                 f'{graph.restarts[spec]} of at most {args.respawn})',
+                                 always=True)
             if failure:
+                # Let the nodes notice the silence themselves (they report it within a
+                # second), as they would on drones with no supervisor; then stop them.
+                grace = time.monotonic() + SIM_DEATH_GRACE_S
+                while time.monotonic() < grace:
+                    executor.spin_once(timeout_sec=0.05)
                 break
             if now - started > args.timeout:
                 failure = f'the episode did not end within --timeout {args.timeout:g} s'
@@ -316,7 +330,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
     summary = {**_summary_base(args, scenario, model, 'ros'), **supervisor.metrics.summary(),
                'sim_time_s': sim_time, 'wall_time_s': wall,
                'real_time_factor': sim_time / max(wall, 1e-9),
-               'late_inputs': supervisor.late_inputs, 'node_deaths': deaths,
+               'late_inputs': supervisor.late_inputs,
+               'late_inputs_per_drone': supervisor.late_per_drone, 'node_deaths': deaths,
                'node_restarts': restarts, 'rejected_messages': supervisor.rejected,
                'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
                                      .sum()),
@@ -340,10 +355,10 @@ class _Progress:
                             bar_format='{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}'
                                        '{postfix}]', mininterval=0.5)
 
-    def log(self, text):
+    def log(self, text, always=False):
         if self.bar is not None:
             self.bar.write(text, file=sys.stderr)
-        elif not self.quiet or text.startswith('warning'):
+        elif not self.quiet or always or text.startswith('warning'):
             print(text, file=sys.stderr)
 
     def update(self, supervisor):

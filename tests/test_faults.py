@@ -1,0 +1,210 @@
+"""Faults during flight, through the real graph (one process per node, as on drones).
+
+Each test starts ``ros2 run swarm_sim swarm_up`` as a user would and breaks something while
+the swarm flies: a controller killed and restarted, the simulator killed, relays losing half
+the observations, a PID killed (real time) or hung (lockstep), and a flood of garbage on the
+command topics.
+"""
+
+import json
+import os
+from pathlib import Path
+import re
+import shutil
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+
+GOAL = np.array([3.0, 3.0])
+PID_HZ = 40
+
+
+def start_swarm(out, *args):
+    command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
+               str(out), *args]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(process, out, timeout=300):
+    """Wait for swarm_up; return (exit code, stderr, summary, positions (T, N, 3))."""
+    try:
+        _, stderr = process.communicate(timeout=timeout)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    summary = json.loads((Path(out) / 'summary.json').read_text())
+    return process.returncode, stderr, summary, np.load(Path(out) / 'states.npz')['position']
+
+
+def node_pid(label):
+    """Return the process id of the node called ``label`` (e.g. /drone4/controller)."""
+    ns, name = label.rsplit('/', 1)
+    pattern = f'--ros-args -r __ns:={ns or "/"} -r __node:={name} '
+    result = subprocess.run(['pgrep', '-f', '--', pattern], capture_output=True, text=True)
+    pids = [int(p) for p in result.stdout.split()]
+    return pids[0] if pids else None
+
+
+def wait_for_flight(out, sim_seconds, timeout=120):
+    """Wait until the episode runs and the swarm reached ``sim_seconds`` of sim time."""
+    log = Path(out) / 'logs' / 'sim.log'
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if log.exists() and 'episode started' in log.read_text():
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError('the simulator never started')
+    time.sleep(sim_seconds)   # realtime: sim seconds are wall seconds once it runs
+
+
+def log_lines(out, pattern):
+    """Return {node log name: [(wall stamp, line)]} of the log lines matching ``pattern``."""
+    found = {}
+    for path in sorted((Path(out) / 'logs').glob('*.log')):
+        for line in path.read_text().splitlines():
+            match = re.match(r'\[\w+\] \[(\d+\.\d+)\] \[[^]]+\]: (.*)', line)
+            if match and re.search(pattern, match.group(2)):
+                found.setdefault(path.stem, []).append((float(match.group(1)), line))
+    return found
+
+
+def at_goal(positions, ids):
+    final = positions[-1, ids, :2]
+    return np.linalg.norm(final - GOAL, axis=1) <= 0.75
+
+
+def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path):
+    out = tmp_path / 'run'
+    process = start_swarm(out, '--controller', 'boids', '--clock', 'realtime', '--duration',
+                          '20', '--respawn', '1')
+    wait_for_flight(out, 2.5)
+    os.kill(node_pid('/drone4/controller'), signal.SIGKILL)
+    code, stderr, summary, positions = finish(process, out)
+    assert code == 0, stderr
+    assert [d['node'] for d in summary['node_deaths']] == ['/drone4/controller'], stderr
+    assert [r['node'] for r in summary['node_restarts']] == ['/drone4/controller']
+    assert 'restarted /drone4/controller' in stderr
+    # While it was down (from the setpoint timeout on, 1 s of it) drone 4 held its position ...
+    died = round(summary['node_deaths'][0]['sim_time_s'] * PID_HZ)
+    held = positions[died + 30:died + 70, 4]
+    assert np.ptp(held[:, 0]) < 0.15 and np.ptp(held[:, 1]) < 0.15
+    # ... then its new controller flew it to the goal with the others.
+    assert np.all(at_goal(positions, range(5))), positions[-1]
+    assert summary['collisions'] == 0
+
+
+def test_killed_simulator_is_noticed_by_every_node_and_the_run_folder_kept(tmp_path):
+    out = tmp_path / 'run'
+    process = start_swarm(out, '--controller', 'boids', '--clock', 'realtime')
+    wait_for_flight(out, 3.0)
+    killed_at = time.time()
+    os.kill(node_pid('/sim'), signal.SIGKILL)
+    code, stderr, summary, positions = finish(process, out)
+    assert code == 1 and 'the simulator (/sim) died' in stderr
+    assert not summary['completed'] and 2.0 < summary['sim_time_s'] < 5.0
+    assert positions.shape[0] == round(summary['sim_time_s'] * PID_HZ) + 1
+    noticed = log_lines(out, r'the simulator stopped or is gone')
+    others = {p.stem for p in (out / 'logs').glob('*.log')} - {'sim'}
+    assert set(noticed) == others   # metrics, and every relay, controller and PID
+    for name, lines in noticed.items():
+        assert lines[0][0] - killed_at < 1.0, (name, lines[0][0] - killed_at)
+
+
+def test_relays_losing_half_the_observations_still_reach_the_goal(tmp_path):
+    out = tmp_path / 'run'
+    process = start_swarm(out, '--controller', 'boids', '--dropout', '0.5', '--compose')
+    code, stderr, summary, positions = finish(process, out)
+    assert code == 0, stderr
+    assert summary['noise']['dropout'] == 0.5
+    assert summary['drones_at_goal'] == 5 and summary['collisions'] == 0
+
+
+def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path):
+    out = tmp_path / 'run'
+    process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime')
+    wait_for_flight(out, 2.0)
+    os.kill(node_pid('/drone2/pid'), signal.SIGKILL)
+    code, stderr, summary, positions = finish(process, out)
+    assert code == 0, stderr
+    died = round(summary['node_deaths'][0]['sim_time_s'] * PID_HZ)
+    assert summary['late_inputs'] >= positions.shape[0] - died - 2 * PID_HZ
+    assert positions[-1, 2, 2] < 0.1                          # its rotors stopped: it fell
+    others = [0, 1, 3, 4]
+    assert np.all(at_goal(positions, others)), positions[-1]
+    assert all(summary['per_drone'][i]['collisions'] == 0 for i in others)
+
+
+def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path):
+    out = tmp_path / 'run'
+    process = start_swarm(out, '--controller', 'boids')
+    wait_for_flight(out, 0.5)
+    pid = node_pid('/drone2/pid')
+    os.kill(pid, signal.SIGSTOP)   # alive for DDS, silent: the simulator has to time out
+    started = time.monotonic()
+    try:
+        code, stderr, summary, positions = finish(process, out)
+    finally:
+        try:
+            os.kill(pid, signal.SIGCONT)
+        except ProcessLookupError:
+            pass
+    assert code == 0, stderr
+    assert time.monotonic() - started < 60   # one 5 s timeout, not one per step
+    timeouts = log_lines(out, r'sent no motor command .* not waiting for them')
+    assert [line for _, line in timeouts['sim']][0].count('[2]') == 1
+    assert summary['late_inputs'] > 100
+    assert np.all(at_goal(positions, [0, 1, 3, 4])), positions[-1]
+
+
+def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path):
+    """10,000 messages/s for 4 s on one drone's cmd_vel, then on another's motor_rpm.
+
+    On this 2-core machine the flooding process takes a core itself; the nodes reject what
+    they can take (measured about 5,000-7,000/s while flying) and the rest is dropped by DDS.
+    A flood of motor_rpm also drops that drone's good commands in the simulator's reader
+    (its history is shared by every writer), so that drone's commands come late: it is the
+    others that must fly on.
+    """
+    out = tmp_path / 'run'
+    process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime', '--duration', '15')
+    wait_for_flight(out, 1.0)
+    floods = [subprocess.run([shutil.which('ros2'), 'run', 'swarm_sim', 'flood', '--topic',
+                              topic, '--kind', kind, '--rate', '10000', '--duration', '4'],
+                             capture_output=True, text=True, timeout=60)
+              for topic, kind in (('/drone0/cmd_vel', 'nan'),
+                                  ('/drone1/motor_rpm', 'wrong-id'))]
+    code, stderr, summary, positions = finish(process, out)
+    assert code == 0 and not summary['node_deaths'], stderr   # nothing crashed
+    for flood in floods:
+        assert flood.returncode == 0, flood.stderr
+        assert json.loads(flood.stdout)['rate_hz'] > 9000
+    rejected = log_lines(out, r'rejected so far')
+    counts = {name: int(re.search(r'\((\d+) rejected so far', lines[-1][1]).group(1))
+              for name, lines in rejected.items()}
+    assert counts.get('drone0_pid', 0) > 5000 and counts.get('sim', 0) > 5000, counts
+    # The simulator kept real time, and the flooded PID its 40 Hz: its commands were no later
+    # than those of drones nobody flooded.
+    late = summary['late_inputs_per_drone']
+    steps = positions.shape[0] - 1
+    assert summary['real_time_factor'] > 0.95
+    assert late[0] <= 2 * np.mean(late[2:]) + 0.01 * steps, late
+    print(f'late inputs per drone {late}; rejected {counts}')
+    others = [0, 2, 3, 4]
+    assert np.all(at_goal(positions, others)), positions[-1]
+
+
+@pytest.fixture(autouse=True)
+def no_orphans():
+    """Every node process of a test is gone when it ends (swarm_up stops what it started)."""
+    yield
+    left = subprocess.run(['pgrep', '-f', '--', '--ros-args -r __ns:='], capture_output=True,
+                          text=True).stdout.split()
+    mine = [p for p in left if os.path.exists(f'/proc/{p}/environ') and
+            f'ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID")}'.encode()
+            in Path(f'/proc/{p}/environ').read_bytes()]
+    assert not mine, f'node processes left behind: {mine}'
