@@ -1,0 +1,86 @@
+"""Several hosts on one machine: the simulator on one, the drones' nodes on three others.
+
+Each host is a network namespace; a bridge in the simulator's joins them (tests/netns.py), so
+all traffic stays inside them and crosses a real (virtual) network: DDS discovery by multicast
+over the subnet (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``), UDP only
+(``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: shared memory would bypass the links). The swarm flies
+the demo scenario in real time through ``swarm_up --prefix``.
+
+Then one drone's link gets 50 ms of delay and 10 % loss each way. A PID closing its 40 Hz motor
+loop over that link gets every state 50 ms late and answers 100 ms late, four PID periods: its
+drone fails (measured in benchmarks/bench_netns.py and the README). As on a real Crazyflie, whose
+PID runs on board, the drone's PID then sits with its body (the simulator's host) and only its
+relay and controller talk over the bad link, with Fast DDS timing for lossy links
+(config/fastdds/lossy_links.xml: a lost reliable sample is repaired in about 50 ms, not 3 s).
+Needs root and iproute2; skipped with the reason elsewhere.
+"""
+
+import json
+import os
+from pathlib import Path
+import shutil
+import subprocess
+
+from netns import Hosts, unavailable  # tests/netns.py
+import numpy as np
+import pytest
+
+
+ROOT = Path(__file__).resolve().parents[1]
+GOAL = np.array([3.0, 3.0])
+REASON = unavailable()
+pytestmark = pytest.mark.skipif(REASON is not None, reason=f'several hosts: {REASON}')
+
+
+def fly(hosts, out, placement, lossy_profile=False):
+    """Fly the demo scenario in real time with the nodes on ``placement`` [(glob, host)]."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
+               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    if lossy_profile:
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(ROOT / 'config/fastdds/lossy_links.xml')
+    prefixes = []
+    for glob, k in placement:
+        prefixes += ['--prefix', f'{glob}={" ".join(hosts.exec_prefix(k))}']
+    command = [*hosts.exec_prefix(0), shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up',
+               '--quiet', '--output', str(out), '--clock', 'realtime', '--controller', 'gnn',
+               *prefixes]
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    return summary, np.load(out / 'states.npz')['position']
+
+
+def assert_reached_goal_safely(summary, positions):
+    final = positions[-1, :, :2]
+    assert np.linalg.norm(final.mean(axis=0) - GOAL) <= 0.3, final
+    assert np.all(np.linalg.norm(final - GOAL, axis=1) <= 0.75), final
+    assert summary['collisions'] == 0 and summary['drones_at_goal'] == 5
+
+
+SPREAD = [('/drone[01]/*', 1), ('/drone[23]/*', 2), ('/drone4/*', 3)]
+
+
+@pytest.fixture(scope='module')
+def hosts():
+    with Hosts(4) as network:
+        yield network
+
+
+def test_drones_on_three_other_hosts_fly_to_the_goal(hosts, tmp_path):
+    summary, positions = fly(hosts, tmp_path / 'run', SPREAD)
+    assert_reached_goal_safely(summary, positions)
+    logs = {p.stem for p in (tmp_path / 'run' / 'logs').glob('*.log')}
+    assert len(logs) == 17   # each node ran (and logged) where its prefix put it
+
+
+def test_one_drone_behind_a_slow_lossy_link_still_reaches_the_goal(hosts, tmp_path):
+    how = hosts.impair(3, delay_s=0.05, loss=0.1)
+    # Drone 4's PID flies on board (with the simulated body); its relay and controller on
+    # host 3, behind the link.
+    placement = [('/drone4/pid', 0), ('/drone4/*', 3), *SPREAD[:2]]
+    summary, positions = fly(hosts, tmp_path / 'run', placement, lossy_profile=True)
+    relay = hosts.relays[0] if hosts.relays else None
+    if relay is not None:   # the userspace netem: the link did drop and delay frames
+        assert how == 'userspace netem'
+        assert relay.stats['dropped'] > 0.05 * relay.stats['seen'] > 50
+    assert_reached_goal_safely(summary, positions)
