@@ -92,6 +92,10 @@ class ControllerNode(Node):
         self.policy = self.make_policy(cfg)
         self.ticks = 0
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
+        # Observations come on controller ticks (lockstep), or on the PID step that opens
+        # a tick period (real time).
+        self._observation_grid = self.tick_ns if self.lockstep else \
+            1_000_000_000 // cfg['pid_hz']
         self._ids = IdGuard()
         self._own = None            # (stamp_ns, (4,) x, y, vx, vy)
         self._pending = None        # stamp_ns of the tick waiting for its observation
@@ -153,9 +157,9 @@ class ControllerNode(Node):
         except MessageError as error:
             return self.health.reject('observed_states', str(error))
         t = stamp_to_ns(msg.header.stamp)
-        if t % self.tick_ns:
-            return self.health.reject('observed_states', f'stamped {t * 1e-9:.4f} s, not on a '
-                                                         'controller tick')
+        if t % self._observation_grid:
+            return self.health.reject('observed_states', f'stamped {t * 1e-9:.4f} s, off the '
+                                                         'time grid of observations')
         if self._own is not None and t > self._own[0] + 1_000_000_000:
             return self.health.reject('observed_states', f'stamped {t * 1e-9:.3f} s, over a '
                                                          'second ahead of odom')
@@ -172,9 +176,9 @@ class ControllerNode(Node):
         except MessageError as error:
             return self.health.reject('observed_world', str(error))
         t = stamp_to_ns(msg.header.stamp)
-        if t % self.tick_ns:
-            return self.health.reject('observed_world', f'stamped {t * 1e-9:.4f} s, not on a '
-                                                        'controller tick')
+        if t % self._observation_grid:
+            return self.health.reject('observed_world', f'stamped {t * 1e-9:.4f} s, off the '
+                                                        'time grid of observations')
         self._world = (t, world)
         self._try_act()
 
@@ -186,7 +190,10 @@ class ControllerNode(Node):
         t = self._pending
         if t is None or self._states is None or self._world is None:
             return
-        current = self._states[0] == t and self._world[0] == t
+        if self.lockstep:
+            current = self._states[0] == t and self._world[0] == t
+        else:   # the relay's first state of the tick period, maybe a PID period late
+            current = self._states[0] >= t and self._world[0] >= t
         if not current and (self.lockstep or not timed_out):
             return
         self._pending = None

@@ -4,7 +4,9 @@ Republishes ``/swarm/states`` and ``/swarm/world`` as the drone's ``observed_sta
 ``observed_world`` through a :class:`swarm_sim.noise.NoiseChannel` of its own (independent noise
 per receiving drone, seeded by ``seed`` and the drone id). It publishes on controller ticks only
 (``publish_hz``, default the controller's 5 Hz): nothing else reads these topics, and one noise
-draw per decision is the thesis's model. The noise parameters change at run time::
+draw per decision is the thesis's model. In real time it publishes the first state of each tick
+period, so a lost tick state (best effort) delays the view by one PID period. The noise
+parameters change at run time::
 
     ros2 param set /drone1/noise_relay position_sigma 0.5      # on a ROS install
     ros2 run swarm_sim inject --drone 1 --position-sigma 0.5   # the project's own client
@@ -81,6 +83,8 @@ class NoiseRelayNode(Node):
         self._world = None
         self._last = None   # (step, states msg, world msg) of the latest publication
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
+        self.lockstep = cfg['clock'] == 'lockstep'
+        self._period = None   # tick period (t // tick) of the latest publication
         self._ids = IdGuard()
         state_qos = qos.state_qos(cfg['clock'])
         self.states_pub = self.create_publisher(SwarmState, 'observed_states', state_qos)
@@ -109,7 +113,10 @@ class NoiseRelayNode(Node):
 
     def _on_states(self, msg):
         t = stamp_to_ns(msg.header.stamp)
-        if self._world is None or t % self.tick_ns:
+        # Lockstep: the tick's own state. Real time: the first state of each tick period, so
+        # a lost tick state (best effort) costs one PID period, not a controller period.
+        skip = t % self.tick_ns if self.lockstep else t // self.tick_ns == self._period
+        if self._world is None or skip:
             self.health.fed()
             return
         try:
@@ -144,6 +151,7 @@ class NoiseRelayNode(Node):
         self.world_pub.publish(observed_world)
         self.states_pub.publish(observed)
         self._last = (msg.step, observed, observed_world)
+        self._period = t // self.tick_ns
 
 
 def main(args=None):

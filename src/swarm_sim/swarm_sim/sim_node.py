@@ -259,6 +259,8 @@ class SimNode(Node):
             now = time.monotonic()
             if self._last_tick is not None:
                 self.tick_intervals.append(now - self._last_tick)
+                if now - self._last_tick > 1.5 * self.pid_period / self.cfg['realtime_factor']:
+                    self.health.count('missed periods')
             self._last_tick = now
             self._advance()
             return
@@ -292,6 +294,7 @@ class SimNode(Node):
         missing = ~self.received if self.lockstep else self.last_command_step < self.step - 1
         for i in np.flatnonzero(missing):
             self.late_inputs[i] += 1
+            self.health.count('late inputs')
             self._event(SwarmEvent.LATE_INPUT, int(i),
                         detail=f'no motor command for step {self.step}')
         stale = (self.step - self.last_command_step) * self.pid_period > \
@@ -310,6 +313,10 @@ class SimNode(Node):
         self._publish_state()
         if self.step >= self.max_step:
             self.finished = True
+            c = self.health.counters
+            self.get_logger().info(
+                f'episode ended: {self.step} steps, late inputs {c["late inputs"]}, missed '
+                f'periods {c["missed periods"]}, rejected commands {self.health.rejected}')
             self._event(SwarmEvent.EPISODE_END,
                         detail=f'time limit {self.scenario.duration_s:g} s; late inputs '
                                f'{int(self.late_inputs.sum())}')

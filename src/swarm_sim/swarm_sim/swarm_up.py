@@ -172,6 +172,7 @@ def run_inproc(args, scenario, model, policy, reward):
                'real_time_factor': sim_time / max(result.wall_time_s, 1e-9), 'late_inputs': 0,
                'late_inputs_per_drone': [0] * scenario.n_drones,
                'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
+               'diagnostics': {},
                'missing_states': 0, 'completed': True}
     return summary, result.t, result.position, result.velocity
 
@@ -180,6 +181,8 @@ class Supervisor:
     """The bring-up's own node: records every state, counts events, knows when it is over."""
 
     def __init__(self, node, scenario, reward):
+        from diagnostic_msgs.msg import DiagnosticArray
+
         from swarm_msgs.msg import SwarmEvent, SwarmState
         from swarm_sim import qos
 
@@ -205,6 +208,23 @@ class Supervisor:
         node.create_subscription(SwarmState, '/swarm/states', self._on_states,
                                  qos.state_qos(scenario.clock))
         node.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
+        # Every node's counters (rejected messages, late answers, ...), latest per node.
+        self.diagnostics = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                 qos.EVENTS)
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            values = {}
+            for kv in status.values:
+                try:
+                    values[kv.key] = int(kv.value)
+                except ValueError:
+                    values[kv.key] = kv.value
+            self.diagnostics[status.name] = {'level': int.from_bytes(status.level, 'little')
+                                             if isinstance(status.level, bytes)
+                                             else int(status.level),
+                                             'message': status.message, **values}
 
     def _on_states(self, msg):
         if msg.step <= self.last_step or msg.step > self.max_step:
@@ -333,6 +353,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
                'late_inputs': supervisor.late_inputs,
                'late_inputs_per_drone': supervisor.late_per_drone, 'node_deaths': deaths,
                'node_restarts': restarts, 'rejected_messages': supervisor.rejected,
+               'diagnostics': dict(sorted(supervisor.diagnostics.items())),
                'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
                                      .sum()),
                'completed': failure is None}
