@@ -18,11 +18,8 @@ distance) per run. Needs root and iproute2.
 
 import argparse
 import json
-import os
 from pathlib import Path
-import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 
@@ -30,7 +27,7 @@ import tempfile
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tests'))
 
-from netns import Hosts, unavailable  # noqa: E402
+from netns import fly_across, Hosts, unavailable  # noqa: E402
 
 
 SPREAD = [('/drone[01]/*', 1), ('/drone[23]/*', 2)]
@@ -44,18 +41,7 @@ VARIANTS = {
 
 
 def fly(hosts, out, placement, lossy):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
-               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
-    if lossy:
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(ROOT / 'config/fastdds/lossy_links.xml')
-    prefixes = []
-    for glob, k in placement:
-        prefixes += ['--prefix', f'{glob}={" ".join(hosts.exec_prefix(k))}']
-    subprocess.run([*hosts.exec_prefix(0), shutil.which('ros2'), 'run', 'swarm_sim',
-                    'swarm_up', '--quiet', '--output', str(out), '--clock', 'realtime',
-                    '--controller', 'gnn', *prefixes], env=env, capture_output=True,
-                   timeout=300, check=True)
-    s = json.loads((out / 'summary.json').read_text())
+    s, _ = fly_across(hosts, out, placement, lossy)
     return {'drones_at_goal': s['drones_at_goal'], 'collisions': s['collisions'],
             'drone4_late_inputs': s['late_inputs_per_drone'][4],
             'drone4_final_distance_m': s['final_goal_distance_m'][4],

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import fcntl
 import heapq
 import os
+from pathlib import Path
 import random
 import select
 import shutil
@@ -203,6 +204,38 @@ class Hosts:
         for k in range(self.n):
             ip('netns', 'del', self.name(k), check=False)
         return False
+
+
+LOSSY_LINKS_PROFILE = Path(__file__).resolve().parents[1] / 'config/fastdds/lossy_links.xml'
+
+
+def fly_across(hosts, out, placement, lossy_profile=False, timeout=300):
+    """Fly the demo scenario in real time across ``hosts``; return (summary, positions).
+
+    ``placement`` lists (glob, host): the nodes whose name matches run on that host (the first
+    match wins); the others, with ``swarm_up``, on host 0. Discovery by multicast on the
+    subnet, UDP only (shared memory would bypass the links); ``lossy_profile`` adds the Fast
+    DDS timing for lossy links. Raises RuntimeError with swarm_up's error when it fails.
+    """
+    import json
+
+    import numpy as np
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
+               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    if lossy_profile:
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(LOSSY_LINKS_PROFILE)
+    prefixes = []
+    for glob, k in placement:
+        prefixes += ['--prefix', f'{glob}={" ".join(hosts.exec_prefix(k))}']
+    command = [*hosts.exec_prefix(0), shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up',
+               '--quiet', '--output', str(out), '--clock', 'realtime', '--controller', 'gnn',
+               *prefixes]
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=timeout)
+    if result.returncode:
+        raise RuntimeError(f'swarm_up failed: {result.stderr[-3000:]}')
+    summary = json.loads((Path(out) / 'summary.json').read_text())
+    return summary, np.load(Path(out) / 'states.npz')['position']
 
 
 def main(argv=None):

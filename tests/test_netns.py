@@ -15,39 +15,15 @@ relay and controller talk over the bad link, with Fast DDS timing for lossy link
 Needs root and iproute2; skipped with the reason elsewhere.
 """
 
-import json
-import os
-from pathlib import Path
-import shutil
-import subprocess
 
-from netns import Hosts, unavailable  # tests/netns.py
+from netns import fly_across, Hosts, unavailable  # tests/netns.py
 import numpy as np
 import pytest
 
 
-ROOT = Path(__file__).resolve().parents[1]
 GOAL = np.array([3.0, 3.0])
 REASON = unavailable()
 pytestmark = pytest.mark.skipif(REASON is not None, reason=f'several hosts: {REASON}')
-
-
-def fly(hosts, out, placement, lossy_profile=False):
-    """Fly the demo scenario in real time with the nodes on ``placement`` [(glob, host)]."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
-               FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
-    if lossy_profile:
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(ROOT / 'config/fastdds/lossy_links.xml')
-    prefixes = []
-    for glob, k in placement:
-        prefixes += ['--prefix', f'{glob}={" ".join(hosts.exec_prefix(k))}']
-    command = [*hosts.exec_prefix(0), shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up',
-               '--quiet', '--output', str(out), '--clock', 'realtime', '--controller', 'gnn',
-               *prefixes]
-    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr[-3000:]
-    summary = json.loads((out / 'summary.json').read_text())
-    return summary, np.load(out / 'states.npz')['position']
 
 
 def assert_reached_goal_safely(summary, positions):
@@ -67,7 +43,7 @@ def hosts():
 
 
 def test_drones_on_three_other_hosts_fly_to_the_goal(hosts, tmp_path):
-    summary, positions = fly(hosts, tmp_path / 'run', SPREAD)
+    summary, positions = fly_across(hosts, tmp_path / 'run', SPREAD)
     assert_reached_goal_safely(summary, positions)
     logs = {p.stem for p in (tmp_path / 'run' / 'logs').glob('*.log')}
     assert len(logs) == 17   # each node ran (and logged) where its prefix put it
@@ -78,7 +54,8 @@ def test_one_drone_behind_a_slow_lossy_link_still_reaches_the_goal(hosts, tmp_pa
     # Drone 4's PID flies on board (with the simulated body); its relay and controller on
     # host 3, behind the link.
     placement = [('/drone4/pid', 0), ('/drone4/*', 3), *SPREAD[:2]]
-    summary, positions = fly(hosts, tmp_path / 'run', placement, lossy_profile=True)
+    summary, positions = fly_across(hosts, tmp_path / 'run', placement,
+                                    lossy_profile=True)
     relay = hosts.relays[0] if hosts.relays else None
     if relay is not None:   # the userspace netem: the link did drop and delay frames
         assert how == 'userspace netem'

@@ -87,16 +87,7 @@ class TrainConfig:
     @classmethod
     def from_sources(cls, yaml_path: Optional[str], overrides: dict) -> 'TrainConfig':
         """Return defaults, updated by a YAML file, updated by explicit overrides."""
-        values = {}
-        if yaml_path:
-            with open(yaml_path) as f:
-                values.update(yaml.safe_load(f) or {})
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f'unknown training option(s): {", ".join(unknown)}')
-        cfg = cls(**values)
+        cfg = cls(**config_values(cls, yaml_path, overrides))
         cfg.curriculum = [[int(h), int(e)] for h, e in cfg.curriculum]
         if cfg.lr_schedule not in ('constant', 'cosine_last_stage'):
             raise ValueError(f"lr_schedule must be 'constant' or 'cosine_last_stage', got "
@@ -104,6 +95,22 @@ class TrainConfig:
         if not cfg.curriculum or any(h < 1 or e < 0 for h, e in cfg.curriculum):
             raise ValueError('curriculum needs [horizon >= 1, epochs >= 0] stages')
         return cfg
+
+
+def config_values(cls, yaml_path: Optional[str], overrides: dict) -> dict:
+    """Return the fields of dataclass ``cls`` from a YAML file, then explicit overrides.
+
+    Overrides that are None are left out; raises ValueError naming unknown options.
+    """
+    values = {}
+    if yaml_path:
+        with open(yaml_path) as f:
+            values.update(yaml.safe_load(f) or {})
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    unknown = sorted(set(values) - {f.name for f in fields(cls)})
+    if unknown:
+        raise ValueError(f'unknown option(s): {", ".join(unknown)}')
+    return values
 
 
 def resolve_device(name: str) -> torch.device:

@@ -14,7 +14,7 @@ reward curves of finished runs in one figure.
 """
 
 import argparse
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 import json
 import os
 from pathlib import Path
@@ -26,7 +26,6 @@ from typing import Optional
 import numpy as np
 import torch
 from tqdm import tqdm
-import yaml
 
 from swarm_gnn_controller.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from swarm_gnn_controller.ppo import (
@@ -39,6 +38,7 @@ from swarm_gnn_controller.ppo import (
     UpdateConfig,
     value_update,
 )
+from swarm_gnn_controller.train import config_values, resolve_device
 
 
 OBJECTIVES = ('ppo', 'joint')
@@ -100,15 +100,7 @@ class RLConfig:
     @classmethod
     def from_sources(cls, yaml_path: Optional[str], overrides: dict) -> 'RLConfig':
         """Return defaults, updated by a YAML file, updated by explicit overrides."""
-        values = {}
-        if yaml_path:
-            with open(yaml_path) as f:
-                values.update(yaml.safe_load(f) or {})
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        unknown = sorted(set(values) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f'unknown option(s): {", ".join(unknown)}')
-        cfg = cls(**values)
+        cfg = cls(**config_values(cls, yaml_path, overrides))
         cfg.validate()
         return cfg
 
@@ -134,15 +126,6 @@ class RLConfig:
         if self.bc_schedule not in ('linear', 'cosine'):
             raise ValueError(f"bc_schedule must be 'linear' or 'cosine', got "
                              f'{self.bc_schedule!r}')
-
-
-def resolve_device(name: str) -> torch.device:
-    """Map auto|cpu|cuda to a torch device (auto: CUDA when available)."""
-    if name == 'auto':
-        name = 'cuda' if torch.cuda.is_available() else 'cpu'
-    if name == 'cuda' and not torch.cuda.is_available():
-        raise ValueError('--device cuda requested but CUDA is not available')
-    return torch.device(name)
 
 
 def _demonstrations(cfg: RLConfig, device):

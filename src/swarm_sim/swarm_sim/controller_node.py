@@ -30,12 +30,11 @@ from swarm_sim import qos
 from swarm_sim.control import clip_speed, IdGuard, policy_inputs, StampGate
 from swarm_sim.conversions import (
     MessageError,
-    read_odometry,
     read_swarm_state,
     read_world,
     stamp_to_ns,
 )
-from swarm_sim.health import Health
+from swarm_sim.health import admit_odometry, Health
 from swarm_sim.params import ConfigError, declare, Param
 
 
@@ -124,15 +123,11 @@ class ControllerNode(Node):
         return self.health.rejected
 
     def _on_odom(self, msg):
-        try:
-            odom = read_odometry(msg)
-        except MessageError as error:
-            return self.health.reject('odom', str(error))
+        admitted = admit_odometry(msg, self._stamps, self.health)
+        if admitted is None:
+            return
+        odom, order = admitted
         t = odom.stamp_ns
-        order = self._stamps.check(t)
-        if order in StampGate.REJECTED:
-            return self.health.reject('odom', f'stamp {t * 1e-9:.3f} s is {order}')
-        self.health.fed()
         if order == StampGate.NEW_EPISODE:
             # The simulator was reset: drop what is stamped after the new episode's time.
             self._pending = self._last_cmd = None

@@ -25,6 +25,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 
 from swarm_sim import qos
+from swarm_sim.control import StampGate
+from swarm_sim.conversions import MessageError, read_odometry
 
 
 class Health:
@@ -98,3 +100,22 @@ class Health:
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self._pub.publish(msg)
+
+
+def admit_odometry(msg, gate, health, topic='odom'):
+    """Decode an odom message and order its stamp; return (OdometryArrays, order) or None.
+
+    A message that does not decode or whose stamp ``gate`` (a StampGate) rejects is counted
+    on ``health`` and gives None; an admitted one feeds the watch on the simulator.
+    """
+    try:
+        odom = read_odometry(msg)
+    except MessageError as error:
+        health.reject(topic, str(error))
+        return None
+    order = gate.check(odom.stamp_ns)
+    if order in StampGate.REJECTED:
+        health.reject(topic, f'stamp {odom.stamp_ns * 1e-9:.3f} s is {order}')
+        return None
+    health.fed()
+    return odom, order

@@ -30,8 +30,8 @@ from swarm_msgs.msg import MotorCommand, World
 from swarm_sim import qos
 from swarm_sim.control import SetpointGuard, StampGate
 from swarm_sim.controller_node import check_rates, drone_id_from
-from swarm_sim.conversions import MessageError, read_odometry, read_velocity_setpoint
-from swarm_sim.health import Health
+from swarm_sim.conversions import MessageError, read_velocity_setpoint
+from swarm_sim.health import admit_odometry, Health
 from swarm_sim.node_main import run_node
 from swarm_sim.params import declare, Param
 from swarm_sim.pid import VelocityPid
@@ -122,15 +122,11 @@ class PidNode(Node):
             self._answer(*self._pending)
 
     def _on_odom(self, msg):
-        try:
-            odom = read_odometry(msg)
-        except MessageError as error:
-            return self.health.reject('odom', str(error))
+        admitted = admit_odometry(msg, self._stamps, self.health)
+        if admitted is None:
+            return
+        odom, order = admitted
         t = odom.stamp_ns
-        order = self._stamps.check(t)
-        if order in StampGate.REJECTED:
-            return self.health.reject('odom', f'stamp {t * 1e-9:.3f} s is {order}')
-        self.health.fed()
         if order == StampGate.NEW_EPISODE:
             self._new_episode(t)   # sim time went back to 0: the simulator was reset
         if order == StampGate.DUPLICATE:
