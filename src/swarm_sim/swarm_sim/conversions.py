@@ -8,6 +8,7 @@ can reject and count a bad message instead of crashing.
 
 from array import array
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -163,20 +164,18 @@ def read_odometry(msg):
     """Decode an ``Odometry`` message into :class:`OdometryArrays`; raise MessageError.
 
     Rejects non-finite numbers and an orientation that is far from a unit quaternion (its norm
-    outside 0.5..1.5; a nearly unit one is normalised).
+    outside 0.5..1.5; a nearly unit one is normalised). Plain floats until the end: this runs
+    for every odom of every PID and controller.
     """
     p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
-    position = np.array([p.x, p.y, p.z])
-    quaternion = np.array([q.x, q.y, q.z, q.w])
-    velocity = np.array([v.x, v.y, v.z])
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quaternion))
-            and np.all(np.isfinite(velocity))):
+    values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z)
+    if not all(map(math.isfinite, values)):
         raise MessageError('odometry contains non-finite values')
-    with np.errstate(over='ignore'):
-        norm = float(np.linalg.norm(quaternion))
+    norm = math.hypot(q.x, q.y, q.z, q.w)
     if not 0.5 < norm < 1.5:
         raise MessageError(f'orientation is not a unit quaternion (norm {norm:.3g})')
-    return OdometryArrays(stamp_to_ns(msg.header.stamp), position, quaternion / norm, velocity)
+    return OdometryArrays(stamp_to_ns(msg.header.stamp), np.array(values[:3]),
+                          np.array(values[3:7]) / norm, np.array(values[7:]))
 
 
 def read_velocity_setpoint(msg, max_speed):
