@@ -80,7 +80,7 @@ def at_goal(positions, ids):
 
 def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path):
     out = tmp_path / 'run'
-    process = start_swarm(out, '--controller', 'boids', '--clock', 'realtime', '--duration',
+    process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime', '--duration',
                           '20', '--respawn', '1')
     wait_for_flight(out, 2.5)
     os.kill(node_pid('/drone4/controller'), signal.SIGKILL)
@@ -141,7 +141,7 @@ def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path):
 
 def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path):
     out = tmp_path / 'run'
-    process = start_swarm(out, '--controller', 'boids')
+    process = start_swarm(out, '--controller', 'gnn')
     wait_for_flight(out, 0.5)
     pid = node_pid('/drone2/pid')
     os.kill(pid, signal.SIGSTOP)   # alive for DDS, silent: the simulator has to time out

@@ -156,7 +156,7 @@ class OdometryArrays:
 
     stamp_ns: int            # [ns] sim time
     position: np.ndarray     # (3,) [m]
-    quaternion: np.ndarray   # (4,) x, y, z, w, unit norm
+    quaternion: np.ndarray   # (4,) x, y, z, w, norm within 0.5..1.5
     velocity: np.ndarray     # (3,) [m/s]
 
 
@@ -164,7 +164,8 @@ def read_odometry(msg):
     """Decode an ``Odometry`` message into :class:`OdometryArrays`; raise MessageError.
 
     Rejects non-finite numbers and an orientation that is far from a unit quaternion (its norm
-    outside 0.5..1.5; a nearly unit one is normalised). Plain floats until the end: this runs
+    outside 0.5..1.5). The quaternion is passed on as it came, not normalised, so the ROS graph
+    computes exactly what the in-process runner does. Plain floats until the end: this runs
     for every odom of every PID and controller.
     """
     p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
@@ -175,7 +176,7 @@ def read_odometry(msg):
     if not 0.5 < norm < 1.5:
         raise MessageError(f'orientation is not a unit quaternion (norm {norm:.3g})')
     return OdometryArrays(stamp_to_ns(msg.header.stamp), np.array(values[:3]),
-                          np.array(values[3:7]) / norm, np.array(values[7:]))
+                          np.array(values[3:7]), np.array(values[7:]))
 
 
 def read_velocity_setpoint(msg, max_speed):
