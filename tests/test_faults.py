@@ -145,7 +145,9 @@ def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path):
 
 def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path):
     out = tmp_path / 'run'
-    process = start_swarm(out, '--controller', 'gnn')
+    # Boids: cohesion would pull the others towards the fallen drone if it stayed in their
+    # view; without FLAG_ALIVE it is out of the swarm.
+    process = start_swarm(out, '--controller', 'boids')
     wait_for_flight(out, 0.5)
     pid = node_pid('/drone2/pid')
     os.kill(pid, signal.SIGSTOP)   # alive for DDS, silent: the simulator has to time out

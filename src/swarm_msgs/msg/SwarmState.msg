@@ -2,7 +2,7 @@
 # Entry k of every array belongs to drone ids[k]; per-drone vectors are packed row-major, so the
 # position of drone ids[k] is positions[3*k : 3*k + 3].
 
-uint8 FLAG_ALIVE = 1      # the drone exists and its state is current
+uint8 FLAG_ALIVE = 1      # the drone flies: its rotors are commanded (no motor timeout)
 uint8 FLAG_COLLIDED = 2   # the drone has touched another drone, an obstacle or the ground
 uint8 FLAG_AT_GOAL = 4    # the drone is within the goal tolerance
 

@@ -10,8 +10,10 @@ the command depends only on that step's data; in realtime mode it waits for it a
 ``observation_wait_s``, then acts on the newest observation (acting at once on the previous
 tick's would make every decision one controller period stale: the observation comes through the
 relay, a hop behind odom).
-Inputs that do not decode (non-finite, lengths that do not match the ids, stale or far-future
-stamps) are rejected and counted (``/diagnostics``); a second without odom is reported.
+Other drones without ``FLAG_ALIVE`` (rotors stopped: a dead flight stack) are left out of the
+swarm the policy sees. Inputs that do not decode (non-finite, lengths that do not match the
+ids, stale or far-future stamps) are rejected and counted (``/diagnostics``); a second without
+odom is reported.
 A policy is any object with ``command(own, others, others_mask, goal, obstacles, obstacle_radii)``
 over a leading batch axis (see :class:`boids_expert.boids.BoidsPolicy`,
 :class:`swarm_gnn_controller.policy.GnnPolicy`).
@@ -195,9 +197,12 @@ class ControllerNode(Node):
         if self._wait_timer is not None:
             self._wait_timer.cancel()
         states, world = self._states[1], self._world[1]
+        # Others whose rotors stopped (no FLAG_ALIVE) are not part of the swarm any more.
+        alive = (states.flags & SwarmState.FLAG_ALIVE) > 0
         velocity = self.policy.command(**policy_inputs(
-            self.drone_id, self._own[1], states.ids, states.position, states.velocity,
-            world.goal, world.obstacle_centres, world.obstacle_radii))[0]
+            self.drone_id, self._own[1], states.ids[alive], states.position[alive],
+            states.velocity[alive], world.goal, world.obstacle_centres,
+            world.obstacle_radii))[0]
         velocity = clip_speed(velocity, self.cfg['max_speed'])
         msg = TwistStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)

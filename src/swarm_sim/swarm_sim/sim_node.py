@@ -179,6 +179,7 @@ class SimNode(Node):
         self.collided = np.zeros(self.n, dtype=bool)
         self.at_goal = np.zeros(self.n, dtype=bool)
         self.unresponsive[:] = False
+        self.motor_stale = np.zeros(self.n, dtype=bool)
         self.finished = False
         self._step_started = time.monotonic()
         self._last_publish = 0.0
@@ -299,6 +300,7 @@ class SimNode(Node):
                         detail=f'no motor command for step {self.step}')
         stale = (self.step - self.last_command_step) * self.pid_period > \
             self.cfg['motor_timeout_s']
+        self.motor_stale = stale
         rpm = np.where(stale[:, None], 0.0, self.rpm)
         events = self.physics.step(rpm, self.substeps)
         self.step += 1
@@ -341,7 +343,10 @@ class SimNode(Node):
             clock = ClockMsg()
             seconds_to_stamp(clock.clock, t)
             self.clock_pub.publish(clock)
-        flags = (SwarmState.FLAG_ALIVE * self.live.astype(np.uint8)
+        # Alive: its flight stack commands its rotors (a drone whose rotors were stopped for
+        # want of commands is not one the others should flock with). Sim time, not the DDS
+        # graph, decides: lockstep runs stay repeatable.
+        flags = (SwarmState.FLAG_ALIVE * (~self.motor_stale).astype(np.uint8)
                  | SwarmState.FLAG_COLLIDED * self.collided.astype(np.uint8)
                  | SwarmState.FLAG_AT_GOAL * self.at_goal.astype(np.uint8))
         msg = fill_swarm_state(SwarmState(), self.step, t, self.ids, state.position,
