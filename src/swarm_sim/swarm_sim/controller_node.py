@@ -148,15 +148,23 @@ class ControllerNode(Node):
             self._wait_timer.reset()
         self._try_act(timed_out=self._wait_timer is None)
 
-    def _on_states(self, msg):
+    def _observation(self, msg, topic, read):
+        """Return (stamp_ns, decoded) of an observed_* message, or None (rejected, counted)."""
         try:
-            states = read_swarm_state(msg)
+            decoded = read(msg)
         except MessageError as error:
-            return self.health.reject('observed_states', str(error))
+            return self.health.reject(topic, str(error))
         t = stamp_to_ns(msg.header.stamp)
         if t % self._observation_grid:
-            return self.health.reject('observed_states', f'stamped {t * 1e-9:.4f} s, off the '
-                                                         'time grid of observations')
+            return self.health.reject(topic, f'stamped {t * 1e-9:.4f} s, off the time grid of '
+                                             'observations')
+        return t, decoded
+
+    def _on_states(self, msg):
+        observed = self._observation(msg, 'observed_states', read_swarm_state)
+        if observed is None:
+            return
+        t, states = observed
         if self._own is not None and t > self._own[0] + 1_000_000_000:
             return self.health.reject('observed_states', f'stamped {t * 1e-9:.3f} s, over a '
                                                          'second ahead of odom')
@@ -164,20 +172,14 @@ class ControllerNode(Node):
             self._ids.check(states.ids, new_episode=t == 0)
         except MessageError as error:
             return self.health.reject('observed_states', str(error))
-        self._states = (t, states)
+        self._states = observed
         self._try_act()
 
     def _on_world(self, msg):
-        try:
-            world = read_world(msg)
-        except MessageError as error:
-            return self.health.reject('observed_world', str(error))
-        t = stamp_to_ns(msg.header.stamp)
-        if t % self._observation_grid:
-            return self.health.reject('observed_world', f'stamped {t * 1e-9:.4f} s, off the '
-                                                        'time grid of observations')
-        self._world = (t, world)
-        self._try_act()
+        observed = self._observation(msg, 'observed_world', read_world)
+        if observed is not None:
+            self._world = observed
+            self._try_act()
 
     def _on_wait_timer(self):
         self._wait_timer.cancel()

@@ -184,13 +184,13 @@ def read_velocity_setpoint(msg, max_speed):
 
     Rejects non-finite components and a horizontal speed above ``max_speed`` [m/s].
     """
-    v = np.array([msg.twist.linear.x, msg.twist.linear.y])
-    if not np.all(np.isfinite(v)):
+    x, y = msg.twist.linear.x, msg.twist.linear.y
+    if not (math.isfinite(x) and math.isfinite(y)):
         raise MessageError('non-finite velocity setpoint')
-    speed = float(np.hypot(*v))
+    speed = math.hypot(x, y)
     if speed > max_speed:
         raise MessageError(f'setpoint speed {speed:.3g} m/s is above {max_speed:g} m/s')
-    return stamp_to_ns(msg.header.stamp), v
+    return stamp_to_ns(msg.header.stamp), np.array([x, y])
 
 
 def check_ids(state, n):

@@ -39,8 +39,6 @@ class Health:
         self.watch_topic = watch_topic
         self.silence_s = float(silence_s)
         self.silent = False          # True while the watched input is silent
-        self.silences = 0            # how often it fell silent
-        self.last_reason = {}
         self._last_input = None      # monotonic time of the latest watched message
         self._last_warn = {}
         self._warn_every_s = warn_every_s
@@ -59,7 +57,6 @@ class Health:
         """Count a rejected message on ``topic``; warn at most every ``warn_every_s``."""
         key = f'rejected {topic}'
         self.counters[key] += 1
-        self.last_reason[topic] = reason
         now = time.monotonic()
         if now - self._last_warn.get(key, -1e9) >= self._warn_every_s:
             self._last_warn[key] = now
@@ -82,7 +79,6 @@ class Health:
         if (self._last_input is not None and not self.silent
                 and now - self._last_input > self.silence_s):
             self.silent = True
-            self.silences += 1
             self.node.get_logger().warning(
                 f'no {self.watch_topic} for {now - self._last_input:.1f} s: the simulator '
                 'stopped or is gone; holding the last command until it is back')

@@ -72,13 +72,11 @@ class MetricsNode(Node):
         if msg.kind == SwarmEvent.EPISODE_START:
             self.metrics, self._last_step = None, -1
         elif msg.kind in COLLISIONS and self.metrics is not None:
-            known = self.metrics.drones
-            if msg.drone_id not in known or (msg.kind == SwarmEvent.COLLISION_DRONE_DRONE
-                                             and msg.other_id not in known):
-                return self.health.reject('/swarm/events', f'collision of unknown drones '
-                                                           f'{msg.drone_id}, {msg.other_id}')
             other = msg.other_id if msg.kind == SwarmEvent.COLLISION_DRONE_DRONE else None
-            self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id, other)
+            if not self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id,
+                                              other):
+                self.health.reject('/swarm/events', f'collision of unknown drones '
+                                                    f'{msg.drone_id}, {msg.other_id}')
 
     def _on_states(self, msg):
         if self._world is None or msg.step <= self._last_step:

@@ -141,13 +141,19 @@ class EpisodeMetrics:
             self.episode_reward += float(self.last_reward.sum()) / len(self.ids)
 
     def add_collision(self, time_s, drone_id, other_drone_id=None):
-        """Count one contact of ``drone_id`` (drone-drone contacts are one collision)."""
+        """Count one contact of ``drone_id`` (drone-drone contacts are one collision).
+
+        Returns False, counting nothing, when a drone id is not one of the episode's.
+        """
+        involved = [int(i) for i in (drone_id, other_drone_id) if i is not None]
+        if any(i not in self.drones for i in involved):
+            return False
         self.collisions += 1
         if self.first_collision_time_s is None:
             self.first_collision_time_s = float(time_s)
-        for i in (drone_id, other_drone_id):
-            if i is not None and int(i) in self.drones:
-                self.drones[int(i)].collisions += 1
+        for i in involved:
+            self.drones[i].collisions += 1
+        return True
 
     def drones_at_goal(self):
         """Return the number of drones within the goal tolerance now."""

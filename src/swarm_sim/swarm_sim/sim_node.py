@@ -211,10 +211,10 @@ class SimNode(Node):
         return self.health.rejected
 
     def _on_rpm(self, i, msg):
-        rpm = np.asarray(msg.rpm, dtype=float)
         topic = self.rpm_topics[i]
         if msg.drone_id != i:
             return self.health.reject(topic, f'drone_id {msg.drone_id} on drone {i} topic')
+        rpm = np.asarray(msg.rpm, dtype=float)
         if not np.all(np.isfinite(rpm)):
             return self.health.reject(topic, 'non-finite rotor speeds')
         if msg.step > self.step:

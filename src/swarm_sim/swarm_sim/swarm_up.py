@@ -221,9 +221,7 @@ class Supervisor:
                     values[kv.key] = int(kv.value)
                 except ValueError:
                     values[kv.key] = kv.value
-            self.diagnostics[status.name] = {'level': int.from_bytes(status.level, 'little')
-                                             if isinstance(status.level, bytes)
-                                             else int(status.level),
+            self.diagnostics[status.name] = {'level': ord(status.level),   # byte field
                                              'message': status.message, **values}
 
     def _on_states(self, msg):
@@ -250,11 +248,9 @@ class Supervisor:
         if msg.kind in (kinds.COLLISION_DRONE_DRONE, kinds.COLLISION_DRONE_OBSTACLE,
                         kinds.COLLISION_GROUND):
             other = msg.other_id if msg.kind == kinds.COLLISION_DRONE_DRONE else None
-            if msg.drone_id not in self.metrics.drones or (
-                    other is not None and other not in self.metrics.drones):
-                self.rejected += 1
-                return
-            self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id, other)
+            if not self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id,
+                                              other):
+                self.rejected += 1   # names drones the episode does not have
         elif msg.kind == kinds.LATE_INPUT:
             self.late_inputs += 1
             if 0 <= msg.drone_id < len(self.late_per_drone):
