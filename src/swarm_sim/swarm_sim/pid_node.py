@@ -7,6 +7,11 @@ comes from ``cmd_vel``; the altitude is held at the world's flight altitude; the
 
 In lockstep mode, on controller ticks the PID waits for the ``cmd_vel`` stamped with the tick
 (at most ``cmd_wait_timeout_s`` of wall time, and not at all while ``cmd_vel`` has no publisher).
+In realtime mode it waits for it too, but at most ``realtime_cmd_wait_s`` (well inside the PID
+period: the simulator applies the answer at its next step), and only while the controller is
+sending (it sent the previous tick's setpoint): otherwise every new setpoint would act one PID
+period late, which costs the demo's drones about 2 cm of obstacle clearance and 10 cm of final
+centroid error per period of lag (measured in-process).
 
 Failsafes: a setpoint older than ``setpoint_timeout_s`` of sim time means hover in place (hold
 the position where the failsafe engaged); a non-finite setpoint, one faster than
@@ -57,8 +62,11 @@ class PidNode(Node):
               'a setpoint older than this means hover in place [s sim time]', 0.0, 1e6),
         Param('cmd_wait_timeout_s', 3.0,
               "lockstep: longest wait for a tick's cmd_vel [s wall]", 0.0, 600.0),
+        Param('realtime_cmd_wait_s', 0.012,
+              "realtime: longest wait on a controller tick for that tick's cmd_vel before "
+              'answering with the setpoint in use [s wall]; 0: never wait', 0.0, 1.0),
         Param('wait_for_controller', True,
-              'lockstep: wait for the controller on ticks (false: fly without one, hovering)'),
+              'wait for the controller on ticks (false: fly without one, hovering)'),
     ]
 
     def __init__(self, **kwargs):
@@ -90,8 +98,14 @@ class PidNode(Node):
         self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wait_timer = None   # realtime: one shot per tick, reset when a tick is pending
         if self.lockstep:
-            self.create_timer(0.05, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(0.05, self._on_timer, clock=steady)
+        elif cfg['realtime_cmd_wait_s'] > 0:
+            self._wait_timer = self.create_timer(cfg['realtime_cmd_wait_s'],
+                                                 self._on_wait_timer, clock=steady)
+            self._wait_timer.cancel()
 
     def _on_world(self, msg):
         if not self.cfg['altitude'] and np.isfinite(msg.altitude) and msg.altitude > 0:
@@ -141,12 +155,18 @@ class PidNode(Node):
         # Wait for a live controller, and at start-up for one not discovered yet; a controller
         # that was seen and is gone, or let a tick time out, is not waited for (the failsafe
         # takes over) until it sends a setpoint again.
-        expect = self.cfg['wait_for_controller'] and not self._controller_unresponsive and (
-            self._controller_live or not self._controller_seen)
-        waiting = (self.lockstep and t % self.tick_ns == 0 and expect
-                   and (self.guard.setpoint is None or self.guard.setpoint[0] != t))
-        if waiting:
+        on_tick = t % self.tick_ns == 0 and self.cfg['wait_for_controller'] and (
+            self.guard.setpoint is None or self.guard.setpoint[0] != t)
+        if self.lockstep:
+            expect = not self._controller_unresponsive and (
+                self._controller_live or not self._controller_seen)
+        else:   # realtime: only a controller that is sending, and never for long
+            expect = self._wait_timer is not None and self.guard.setpoint is not None and \
+                self.guard.setpoint[0] == t - self.tick_ns
+        if on_tick and expect:
             self._pending, self._pending_since = (t, step, state), time.monotonic()
+            if self._wait_timer is not None:
+                self._wait_timer.reset()
             return
         self._answer(t, step, state)
 
@@ -188,8 +208,16 @@ class PidNode(Node):
             self.health.count('late answers')
             self._answer(*self._pending)
 
+    def _on_wait_timer(self):
+        self._wait_timer.cancel()
+        if self._pending is not None:
+            self.health.count('setpoints waited for in vain')
+            self._answer(*self._pending)
+
     def _answer(self, t, step, state):
         self._pending = None
+        if self._wait_timer is not None:
+            self._wait_timer.cancel()
         target = self.guard.target(t, state.position[0, :2])
         altitude = self.altitude if self.altitude is not None else float(state.position[0, 2])
         if self.altitude is None:

@@ -199,3 +199,73 @@ def test_reset_service_restarts_the_episode_identically(ros_context, executor, t
     for node in (*pids, probe, sim):
         executor.remove_node(node)
         node.destroy_node()
+
+
+def test_realtime_pid_waits_briefly_for_a_sending_controllers_tick_setpoint(ros_context,
+                                                                            executor):
+    """Real time: on a tick the PID answers with that tick's setpoint, not one PID period late.
+
+    It waits for it only while the controller sends (it sent the previous tick's) and at most
+    ``realtime_cmd_wait_s`` (1 s here, so that the test does not race the wait).
+    """
+    from nav_msgs.msg import Odometry
+
+    from swarm_msgs.msg import MotorCommand
+
+    pid = PidNode(context=ros_context, namespace='/drone0', parameter_overrides=[
+        Parameter('clock', value='realtime'), Parameter('realtime_cmd_wait_s', value=1.0),
+        Parameter('altitude', value=0.5)])
+    probe = rclpy.create_node('rt_probe', context=ros_context)
+    odom_pub = probe.create_publisher(Odometry, '/drone0/odom', qos.state_qos('realtime'))
+    cmd_pub = probe.create_publisher(TwistStamped, '/drone0/cmd_vel', qos.COMMAND)
+    answers = {}
+    probe.create_subscription(MotorCommand, '/drone0/motor_rpm',
+                              lambda m: answers.setdefault(m.step, np.array(m.rpm)),
+                              qos.COMMAND)
+    for node in (pid, probe):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: pid.count_publishers('/drone0/odom') > 0
+                      and pid.count_publishers('/drone0/cmd_vel') > 0
+                      and probe.count_publishers('/drone0/motor_rpm') > 0)
+
+    def stamp(msg, step):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(step * 25_000_000,
+                                                                1_000_000_000)
+        return msg
+
+    def odom(step):
+        msg = stamp(Odometry(), step)
+        msg.pose.pose.position.z = 0.5
+        msg.pose.pose.orientation.w = 1.0
+        odom_pub.publish(msg)
+
+    def cmd(step, vx):
+        msg = stamp(TwistStamped(), step)
+        msg.twist.linear.x = vx
+        cmd_pub.publish(msg)
+
+    def answered(step, within_s):
+        return spin_until(executor, lambda: step in answers, timeout_s=within_s)
+
+    for step in range(8):            # ticks every 8 steps (5 Hz); no setpoint yet: no wait
+        odom(step)
+        assert answered(step, 5.0)
+        if step == 0:
+            cmd(0, 0.0)
+    odom(8)                          # a tick, and the controller sent tick 0's: the PID waits
+    assert not answered(8, 0.3)
+    cmd(8, 1.0)
+    assert answered(8, 5.0)
+    assert pid.guard.setpoint[0] == 200_000_000   # answered with tick 8's setpoint
+    for step in range(9, 16):
+        odom(step)
+        assert answered(step, 5.0)
+    odom(16)                         # the controller says nothing: the wait ends on its own
+    assert answered(16, 5.0)
+    assert pid.health.counters['setpoints waited for in vain'] == 1
+    for step in range(17, 25):       # a silent controller is not waited for on the next tick
+        odom(step)
+        assert answered(step, 0.3 if step == 24 else 5.0)
+    for node in (pid, probe):
+        executor.remove_node(node)
+        node.destroy_node()
