@@ -17,7 +17,7 @@ import numpy as np
 from swarm_sim.control import clip_speed, policy_inputs, SetpointGuard
 from swarm_sim.noise import NoiseChannel, NoiseParams
 from swarm_sim.physics import DRONE_DRONE, SwarmPhysics
-from swarm_sim.pid import VelocityPid
+from swarm_sim.pid import DronePid
 from swarm_sim.reward import EpisodeMetrics, RewardParams
 from swarm_sim.world import world_arrays
 
@@ -65,7 +65,7 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     max_step = round(sc.duration_s * sc.pid_hz)
     channels = [NoiseChannel(noise, seed, i) for i in ids]
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
-    pids = [VelocityPid(1, pid_hz=sc.pid_hz) for _ in ids]
+    pids = [DronePid(pid_hz=sc.pid_hz) for _ in ids]
     metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,
                              world.obstacle_centres, world.obstacle_radii)
     reward_every = max(1, round(sc.pid_hz / reward.reward_hz))
@@ -92,10 +92,12 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                         obs.obstacle_centres, world.obstacle_radii))[0]
                     guards[i].set(t_ns, clip_speed(v, loop.ctrl_max_speed))
             rpm = np.empty((n, 4))
-            for i in ids:
-                single = _DroneState(state, i)
+            position, quaternion, velocity = (a.tolist() for a in (
+                state.position, state.quaternion, state.velocity))
+            for i in ids:   # one drone at a time, as the PID nodes do
                 target = guards[i].target(t_ns, state.position[i, :2])
-                rpm[i] = pids[i].compute(single, target[None], sc.altitude)[0]
+                rpm[i] = pids[i].compute(position[i], quaternion[i], velocity[i], target,
+                                         sc.altitude)
             for event in physics.step(rpm, sc.physics_steps_per_pid):
                 contacts.append(event)
                 other = event.b if event.kind == DRONE_DRONE else None
@@ -104,14 +106,3 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
         t=np.arange(len(positions)) / sc.pid_hz, position=np.array(positions),
         velocity=np.array(velocities), metrics=metrics.summary(), contacts=contacts,
         wall_time_s=time.perf_counter() - started)
-
-
-class _DroneState:
-    """Row ``i`` of a swarm state as a one-drone state (what the PID node decodes from odom)."""
-
-    __slots__ = ('position', 'quaternion', 'velocity')
-
-    def __init__(self, state, i):
-        self.position = np.array([state.position[i]])
-        self.quaternion = np.array([state.quaternion[i]])
-        self.velocity = np.array([state.velocity[i]])

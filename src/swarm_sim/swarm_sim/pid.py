@@ -228,31 +228,31 @@ class VelocityPid:
         force = self._kp_f * pos_e + self._ki_f * self._int_p + self._kd_f * (v_target - vel)
         force[:, 2] += prm.weight
 
-        # 2. Collective thrust along the current body z, as PWM.
-        thrust = np.maximum(0.0, np.einsum('ni,ni->n', force, rot[:, :, 2]))
+        # 2. Collective thrust along the current body z, as PWM. Sums and products are written
+        #    out, in the order DronePid uses, so that both give the same numbers.
+        fx, fy, fz = force[:, 0], force[:, 1], force[:, 2]
+        r00, r01, r02 = rot[:, 0, 0], rot[:, 0, 1], rot[:, 0, 2]
+        r10, r11, r12 = rot[:, 1, 0], rot[:, 1, 1], rot[:, 1, 2]
+        r20, r21, r22 = rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2]
+        thrust = np.maximum(0.0, fx * r02 + fy * r12 + fz * r22)
         u_thrust = (np.sqrt(thrust / (4.0 * prm.kf)) - g.pwm_to_rpm_offset) \
             / g.pwm_to_rpm_scale
 
-        # 3. Desired attitude R_d = [x_d y_d z_d] (cross products written out: faster).
-        fx, fy, fz = force[:, 0], force[:, 1], force[:, 2]
+        # 3. Desired attitude R_d = [x_d y_d z_d].
         inv = 1.0 / np.maximum(np.sqrt(fx * fx + fy * fy + fz * fz), 1e-12)
         zx, zy, zz = fx * inv, fy * inv, fz * inv
         cos_yaw, sin_yaw = np.cos(yaw), np.sin(yaw)
         yx, yy, yz = -zz * sin_yaw, zz * cos_yaw, zx * sin_yaw - zy * cos_yaw  # z_d x heading
         inv = 1.0 / np.maximum(np.sqrt(yx * yx + yy * yy + yz * yz), 1e-12)
         yx, yy, yz = yx * inv, yy * inv, yz * inv
-        rot_d = np.empty((n, 3, 3))
-        rot_d[:, 0, 0], rot_d[:, 1, 0], rot_d[:, 2, 0] = (
-            yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx)  # y_d x z_d
-        rot_d[:, 0, 1], rot_d[:, 1, 1], rot_d[:, 2, 1] = yx, yy, yz
-        rot_d[:, 0, 2], rot_d[:, 1, 2], rot_d[:, 2, 2] = zx, zy, zz
+        xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx  # y_d x z_d
 
-        # 4. Attitude PID -> torques [PWM units].
-        err = np.matmul(rot_d.transpose(0, 2, 1), rot)  # R_d^T R; its skew part is the error
+        # 4. Attitude PID -> torques [PWM units]. The rotation error is the skew part of
+        #    R_d^T R, whose (i, j) entry is column i of R_d dotted with column j of R.
         rot_e = np.empty((n, 3))
-        rot_e[:, 0] = err[:, 2, 1] - err[:, 1, 2]
-        rot_e[:, 1] = err[:, 0, 2] - err[:, 2, 0]
-        rot_e[:, 2] = err[:, 1, 0] - err[:, 0, 1]
+        rot_e[:, 0] = (zx * r01 + zy * r11 + zz * r21) - (yx * r02 + yy * r12 + yz * r22)
+        rot_e[:, 1] = (xx * r02 + xy * r12 + xz * r22) - (zx * r00 + zy * r10 + zz * r20)
+        rot_e[:, 2] = (yx * r00 + yy * r10 + yz * r20) - (xx * r01 + xy * r11 + xz * r21)
         d_rpy = np.mod(rpy - self._last_rpy + math.pi, 2.0 * math.pi) - math.pi
         self._last_rpy = rpy.copy()
         lim = self._int_r_lim
@@ -261,9 +261,103 @@ class VelocityPid:
         torque = np.minimum(np.maximum(torque, -g.torque_limit), g.torque_limit)
 
         # 5. Mixer, PWM limits, PWM -> rpm.
-        pwm = np.minimum(np.maximum(u_thrust[:, None] + torque @ self._mixer_t, g.pwm_min),
-                         g.pwm_max)
+        m = self._mixer_t
+        mixed = torque[:, 0:1] * m[0] + torque[:, 1:2] * m[1] + torque[:, 2:3] * m[2]
+        pwm = np.minimum(np.maximum(u_thrust[:, None] + mixed, g.pwm_min), g.pwm_max)
         return g.pwm_to_rpm_scale * pwm + g.pwm_to_rpm_offset
+
+
+
+class DronePid:
+    """The cascade of :class:`VelocityPid` for one drone, in plain Python floats.
+
+    A PID node (and the in-process runner, which mirrors the nodes) computes one drone at a
+    time, where NumPy's per-call overhead is most of the cost: this is the same arithmetic in
+    the same order on floats, about 4x faster. It agrees with ``VelocityPid(1)`` to rounding
+    (the trigonometry comes from ``math`` rather than NumPy's vectorised routines).
+    """
+
+    def __init__(self, gains: PidGains = DEFAULT_GAINS, params: CF2X = DEFAULT_CF2X,
+                 pid_hz: float = 40.0):
+        if not pid_hz > 0:
+            raise ValueError(f'pid_hz: must be > 0, got {pid_hz}')
+        self.gains, self.params, self.dt = gains, params, 1.0 / pid_hz
+        self._mixer = mixer_matrix(params).tolist()   # (4, 3): rotor j <- (roll, pitch, yaw)
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear integrators, previous rpy and held yaw (taken from the next state)."""
+        self._int_p = [0.0, 0.0, 0.0]
+        self._int_r = [0.0, 0.0, 0.0]
+        self._last_rpy = None
+        self._yaw_hold = 0.0
+
+    def compute(self, position, quaternion, velocity, target_velocity,
+                target_altitude=None) -> list[float]:
+        """Rotor speeds [rpm] (4 floats) that track the velocity set-point.
+
+        ``position`` (3) [m], ``quaternion`` (4) xyzw, ``velocity`` (3) [m/s]: sequences of
+        numbers; ``target_velocity`` (vx, vy) [m/s], world frame; ``target_altitude`` [m],
+        None for no altitude hold. The yaw is held at its value after ``reset``.
+        """
+        g, prm, dt = self.gains, self.params, self.dt
+        pz = float(position[2])
+        qx, qy, qz, qw = map(float, quaternion)
+        vel = tuple(map(float, velocity))
+        tv = (float(target_velocity[0]), float(target_velocity[1]), 0.0)
+        # Body-to-world rotation (cf2x.quaternion_to_matrix) and rpy (ZYX).
+        xx, yy, zz = qx * qx, qy * qy, qz * qz
+        xy, xz, yz = qx * qy, qx * qz, qy * qz
+        wx, wy, wz = qw * qx, qw * qy, qw * qz
+        r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+        r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+        r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+        rpy = (math.atan2(r21, r22), math.asin(min(max(-r20, -1.0), 1.0)),
+               math.atan2(r10, r00))
+        if self._last_rpy is None:
+            self._last_rpy, self._yaw_hold = rpy, rpy[2]
+
+        # 1. Translational PID -> desired thrust vector [N].
+        pos_e = (0.0, 0.0, 0.0 if target_altitude is None else float(target_altitude) - pz)
+        lim, kp, ki, kd = g.position_integral_limit, g.p_force, g.i_force, g.d_force
+        self._int_p = [min(max(self._int_p[k] + pos_e[k] * dt, -lim[k]), lim[k])
+                       for k in range(3)]
+        fx, fy, fz = (kp[k] * pos_e[k] + ki[k] * self._int_p[k] + kd[k] * (tv[k] - vel[k])
+                      for k in range(3))
+        fz += prm.weight
+
+        # 2. Collective thrust along the current body z, as PWM.
+        thrust = max(0.0, fx * r02 + fy * r12 + fz * r22)
+        u_thrust = (math.sqrt(thrust / (4.0 * prm.kf)) - g.pwm_to_rpm_offset) \
+            / g.pwm_to_rpm_scale
+
+        # 3. Desired attitude R_d = [x_d y_d z_d].
+        inv = 1.0 / max(math.sqrt(fx * fx + fy * fy + fz * fz), 1e-12)
+        zx, zy, zz = fx * inv, fy * inv, fz * inv
+        cos_yaw, sin_yaw = math.cos(self._yaw_hold), math.sin(self._yaw_hold)
+        yx, yy, yz = -zz * sin_yaw, zz * cos_yaw, zx * sin_yaw - zy * cos_yaw
+        inv = 1.0 / max(math.sqrt(yx * yx + yy * yy + yz * yz), 1e-12)
+        yx, yy, yz = yx * inv, yy * inv, yz * inv
+        xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx
+
+        # 4. Attitude PID -> torques [PWM units].
+        rot_e = ((zx * r01 + zy * r11 + zz * r21) - (yx * r02 + yy * r12 + yz * r22),
+                 (xx * r02 + xy * r12 + xz * r22) - (zx * r00 + zy * r10 + zz * r20),
+                 (yx * r00 + yy * r10 + yz * r20) - (xx * r01 + xy * r11 + xz * r21))
+        d_rpy = [(rpy[k] - self._last_rpy[k] + math.pi) % (2.0 * math.pi) - math.pi
+                 for k in range(3)]
+        self._last_rpy = rpy
+        lim, kp, ki, kd = g.attitude_integral_limit, g.p_torque, g.i_torque, g.d_torque
+        self._int_r = [min(max(self._int_r[k] - rot_e[k] * dt, -lim[k]), lim[k])
+                       for k in range(3)]
+        t0, t1, t2 = (min(max(-kp[k] * rot_e[k] - kd[k] * (d_rpy[k] / dt)
+                              + ki[k] * self._int_r[k], -g.torque_limit), g.torque_limit)
+                      for k in range(3))
+
+        # 5. Mixer, PWM limits, PWM -> rpm.
+        return [g.pwm_to_rpm_scale * min(max(u_thrust + (t0 * m0 + t1 * m1 + t2 * m2),
+                                             g.pwm_min), g.pwm_max) + g.pwm_to_rpm_offset
+                for m0, m1, m2 in self._mixer]
 
 
 def _rpy_from_matrix(rot):

@@ -1,6 +1,6 @@
 """Per-drone PID node: own ``odom`` + ``cmd_vel`` -> ``motor_rpm``, at the PID rate.
 
-A thin adapter over :class:`swarm_sim.pid.VelocityPid` for one drone (run one per namespace,
+A thin adapter over :class:`swarm_sim.pid.DronePid` for one drone (run one per namespace,
 ``ros2 run swarm_sim pid_node --ros-args -r __ns:=/drone0``). Every ``odom`` yields one
 ``MotorCommand`` stamped with that state's sim time and step. The horizontal velocity setpoint
 comes from ``cmd_vel``; the altitude is held at the world's flight altitude; the yaw is held.
@@ -23,7 +23,6 @@ episode. After a second without odom the node says the simulator is silent.
 """
 
 import time
-from types import SimpleNamespace
 
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
@@ -39,7 +38,7 @@ from swarm_sim.conversions import MessageError, read_velocity_setpoint
 from swarm_sim.health import admit_odometry, Health
 from swarm_sim.node_main import run_node
 from swarm_sim.params import declare, Param
-from swarm_sim.pid import VelocityPid
+from swarm_sim.pid import DronePid
 
 
 class PidNode(Node):
@@ -77,13 +76,13 @@ class PidNode(Node):
         self.drone_id = drone_id_from(self, cfg['drone_id'])
         self.lockstep = cfg['clock'] == 'lockstep'
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
-        self.pid = VelocityPid(1, pid_hz=cfg['pid_hz'])
+        self.pid = DronePid(pid_hz=cfg['pid_hz'])
         self.altitude = cfg['altitude'] or None
         self.late = 0
         self._controller_unresponsive = False
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self.guard = SetpointGuard(cfg['setpoint_timeout_s'], cfg['max_speed'])
-        self._pending = None        # (stamp_ns, step, state) waiting for its tick's cmd_vel
+        self._pending = None        # (stamp_ns, step, odom) waiting for its tick's cmd_vel
         self._pending_since = 0.0
         self._last = None           # (stamp_ns, MotorCommand) of the latest odom answered
         self._controller_live = False
@@ -149,8 +148,6 @@ class PidNode(Node):
                 return
             if self._pending is not None and self._pending[0] == t:
                 return   # still waiting for this tick's setpoint: the wait goes on
-        state = SimpleNamespace(position=odom.position[None], quaternion=odom.quaternion[None],
-                                velocity=odom.velocity[None])
         step = round(t * self.cfg['pid_hz'] / 1e9)
         # Wait for a live controller, and at start-up for one not discovered yet; a controller
         # that was seen and is gone, or let a tick time out, is not waited for (the failsafe
@@ -164,11 +161,11 @@ class PidNode(Node):
             expect = self._wait_timer is not None and self.guard.setpoint is not None and \
                 self.guard.setpoint[0] == t - self.tick_ns
         if on_tick and expect:
-            self._pending, self._pending_since = (t, step, state), time.monotonic()
+            self._pending, self._pending_since = (t, step, odom), time.monotonic()
             if self._wait_timer is not None:
                 self._wait_timer.reset()
             return
-        self._answer(t, step, state)
+        self._answer(t, step, odom)
 
     @property
     def rejected(self):
@@ -214,18 +211,19 @@ class PidNode(Node):
             self.health.count('setpoints waited for in vain')
             self._answer(*self._pending)
 
-    def _answer(self, t, step, state):
+    def _answer(self, t, step, odom):
         self._pending = None
         if self._wait_timer is not None:
             self._wait_timer.cancel()
-        target = self.guard.target(t, state.position[0, :2])
-        altitude = self.altitude if self.altitude is not None else float(state.position[0, 2])
+        target = self.guard.target(t, odom.position[:2])
+        altitude = self.altitude if self.altitude is not None else float(odom.position[2])
         if self.altitude is None:
             self.altitude = altitude
-        rpm = self.pid.compute(state, target[None], altitude)
+        rpm = self.pid.compute(odom.position.tolist(), odom.quaternion.tolist(),
+                               odom.velocity.tolist(), target, altitude)
         msg = MotorCommand(step=step, drone_id=self.drone_id)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
-        msg.rpm = rpm[0]
+        msg.rpm = rpm
         self.rpm_pub.publish(msg)
         self._last = (t, msg)
 

@@ -8,7 +8,7 @@ import pytest
 
 from swarm_sim.cf2x import CF2X
 from swarm_sim.physics import SwarmPhysics
-from swarm_sim.pid import DSL_GAINS, mixer_matrix, PidGains, VelocityPid
+from swarm_sim.pid import DronePid, DSL_GAINS, mixer_matrix, PidGains, VelocityPid
 
 
 CF = CF2X()
@@ -136,6 +136,32 @@ def test_vectorised_equals_one_pid_per_drone():
         apart = np.vstack([pid.compute(take(state, i), targets[i:i + 1], altitude[i], yaw[i])
                            for i, pid in enumerate(singles)])
         np.testing.assert_allclose(together, apart, rtol=1e-12)
+
+
+
+def test_one_drone_pid_in_floats_flies_as_the_vectorised_one():
+    """DronePid (PID nodes, in-process runner) == VelocityPid to rounding, through a flight
+    of random velocity steps, a tilted start included; and reset forgets the same things."""
+    rng = np.random.default_rng(2)
+    starts = [[0.0, 0.0, ALT], [20.0, 0.0, ALT], [0.0, 20.0, ALT]]   # never meet
+    with SwarmPhysics(starts) as sim:
+        swarm, singles = VelocityPid(3), [DronePid() for _ in starts]
+        for k in range(480):
+            if k == 240:
+                swarm.reset()
+                for pid in singles:
+                    pid.reset()
+            state = sim.state()
+            if k % 40 == 0:   # a new step every second
+                targets = rng.uniform(-1.0, 1.0, size=(3, 2))
+            together = swarm.compute(state, targets, ALT)
+            apart = np.array([pid.compute(state.position[i], state.quaternion[i],
+                                          state.velocity[i], targets[i], ALT)
+                              for i, pid in enumerate(singles)])
+            np.testing.assert_allclose(apart, together, rtol=1e-12)
+            sim.step(apart, 6)
+        speeds = np.linalg.norm(sim.state().velocity[:, :2] - targets, axis=1)
+    assert np.all(speeds < 0.1)   # it did fly: the drones track their last targets
 
 
 def test_reset_mask_clears_only_the_selected_drones():
