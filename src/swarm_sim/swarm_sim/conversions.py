@@ -9,6 +9,7 @@ can reject and count a bad message instead of crashing.
 from array import array
 from dataclasses import dataclass
 import math
+import struct
 
 import numpy as np
 
@@ -165,18 +166,91 @@ def read_odometry(msg):
 
     Rejects non-finite numbers and an orientation that is far from a unit quaternion (its norm
     outside 0.5..1.5). The quaternion is passed on as it came, not normalised, so the ROS graph
-    computes exactly what the in-process runner does. Plain floats until the end: this runs
-    for every odom of every PID and controller.
+    computes exactly what the in-process runner does. ``msg`` may also be the message's
+    serialized bytes (a subscription with ``raw=True``): see :func:`read_odometry_cdr`.
     """
+    if isinstance(msg, bytes):
+        return read_odometry_cdr(msg)
     p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
-    values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z)
+    return _odometry(stamp_to_ns(msg.header.stamp),
+                     (p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z))
+
+
+def _odometry(stamp_ns, values):
+    """Check and wrap 10 plain floats: position, quaternion xyzw, velocity.
+
+    Plain floats until the end: this runs for every odom of every PID and controller.
+    """
     if not all(map(math.isfinite, values)):
         raise MessageError('odometry contains non-finite values')
-    norm = math.hypot(q.x, q.y, q.z, q.w)
+    norm = math.hypot(*values[3:7])
     if not 0.5 < norm < 1.5:
         raise MessageError(f'orientation is not a unit quaternion (norm {norm:.3g})')
-    return OdometryArrays(stamp_to_ns(msg.header.stamp), np.array(values[:3]),
-                          np.array(values[3:7]), np.array(values[7:]))
+    return OdometryArrays(stamp_ns, np.array(values[:3]), np.array(values[3:7]),
+                          np.array(values[7:]))
+
+
+# nav_msgs/Odometry in CDR, as the middleware carries it (ROS 2 serialization: little-endian
+# plain CDR, a 4-byte encapsulation header, alignment counted from the end of that header):
+#   stamp (int32 sec, uint32 nanosec), frame_id and child_frame_id (uint32 length with the
+#   terminating NUL, the bytes, NUL; each length 4-aligned), then 8-aligned: pose position (3
+#   doubles), orientation (4), pose covariance (36), twist linear (3), angular (3), twist
+#   covariance (36).
+_CDR_LE = b'\x00\x01\x00\x00'
+_STAMP = struct.Struct('<iI')
+_LENGTH = struct.Struct('<I')
+_POSE = struct.Struct('<7d')
+_TWIST = struct.Struct('<6d')
+_COVARIANCE_BYTES = 36 * 8
+
+
+def _cdr_string(text, offset):
+    """CDR of string ``text`` starting at payload ``offset`` (4-aligned): its bytes."""
+    data = text.encode() + b'\x00'
+    return _LENGTH.pack(len(data)) + data + b'\x00' * (-len(data) % 4)
+
+
+class OdometryWriter:
+    """Serializes one drone's ``nav_msgs/Odometry`` straight from numbers (zero covariances).
+
+    ``Publisher.publish`` takes the bytes as they are: no Python message object is built or
+    converted per message. The bytes equal ``rclpy.serialization.serialize_message`` of the
+    same message (checked by the tests).
+    """
+
+    def __init__(self, frame_id, child_frame_id):
+        strings = _cdr_string(frame_id, 8)
+        strings += _cdr_string(child_frame_id, 8 + len(strings))
+        strings += b'\x00' * (-(8 + len(strings)) % 8)   # the pose starts 8-aligned
+        zeros = bytes(_COVARIANCE_BYTES)
+        self._struct = struct.Struct(f'<4siI{len(strings)}s7d{_COVARIANCE_BYTES}s6d'
+                                     f'{_COVARIANCE_BYTES}s')
+        self._fixed = (strings, zeros)
+
+    def pack(self, stamp_ns, position, quaternion, velocity, angular_velocity):
+        """Return the serialized message; positions etc. are sequences of plain floats."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        strings, zeros = self._fixed
+        return self._struct.pack(_CDR_LE, sec, nanosec, strings, *position, *quaternion, zeros,
+                                 *velocity, *angular_velocity, zeros)
+
+
+def read_odometry_cdr(data):
+    """Decode a serialized ``nav_msgs/Odometry`` (bytes) as :func:`read_odometry` does."""
+    try:
+        if data[:4] != _CDR_LE:
+            raise MessageError(f'odometry is not little-endian CDR (header {data[:4].hex()})')
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        offset = 12
+        for _ in range(2):   # frame_id, child_frame_id
+            offset += 4 + _LENGTH.unpack_from(data, offset)[0]
+            offset += -(offset - 4) % 4
+        offset += -(offset - 4) % 8
+        pose = _POSE.unpack_from(data, offset)
+        twist = _TWIST.unpack_from(data, offset + _POSE.size + _COVARIANCE_BYTES)
+    except struct.error as error:
+        raise MessageError(f'odometry is truncated ({len(data)} bytes: {error})') from None
+    return _odometry(sec * 1_000_000_000 + nanosec, pose + twist[:3])
 
 
 def read_velocity_setpoint(msg, max_speed):

@@ -99,7 +99,7 @@ class Health:
 
 
 def admit_odometry(msg, gate, health, topic='odom'):
-    """Decode an odom message and order its stamp; return (OdometryArrays, order) or None.
+    """Decode an odom message (or its bytes) and order its stamp; (OdometryArrays, order)|None.
 
     A message that does not decode or whose stamp ``gate`` (a StampGate) rejects is counted
     on ``health`` and gives None; an admitted one feeds the watch on the simulator.

@@ -91,7 +91,8 @@ class PidNode(Node):
         self._publisher_last_seen = 0.0
         state_qos = qos.state_qos(cfg['clock'])
         self.rpm_pub = self.create_publisher(MotorCommand, 'motor_rpm', qos.COMMAND)
-        self.create_subscription(Odometry, 'odom', self._on_odom, state_qos)
+        # raw: the odometry arrives serialized and is decoded with struct (conversions.py)
+        self.create_subscription(Odometry, 'odom', self._on_odom, state_qos, raw=True)
         self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
         self._cmd_topic = self.resolve_topic_name('cmd_vel')
         self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)

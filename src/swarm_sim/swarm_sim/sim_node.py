@@ -35,7 +35,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from swarm_msgs.msg import MotorCommand, SwarmEvent, SwarmState, World
 from swarm_msgs.srv import ResetEpisode
 from swarm_sim import qos
-from swarm_sim.conversions import fill_swarm_state, fill_world, seconds_to_stamp
+from swarm_sim.conversions import (
+    fill_swarm_state,
+    fill_world,
+    OdometryWriter,
+    seconds_to_stamp,
+    stamp_to_ns,
+)
 from swarm_sim.health import Health
 from swarm_sim.node_main import run_node
 from swarm_sim.params import ConfigError, declare, Param
@@ -153,10 +159,8 @@ class SimNode(Node):
         self.tick_intervals = deque(maxlen=100_000)
         self._last_tick = None
         self.live = np.ones(self.n, dtype=bool)
-        self._odom_msgs = [Odometry() for _ in range(self.n)]
-        for i, msg in enumerate(self._odom_msgs):
-            msg.header.frame_id = 'world'
-            msg.child_frame_id = f'drone{i}'
+        # Odometry goes out serialized straight from the state arrays (no message objects).
+        self._odom_writers = [OdometryWriter('world', f'drone{i}') for i in range(self.n)]
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._reset_episode()
         self._started = False
@@ -354,15 +358,9 @@ class SimNode(Node):
         self.states_pub.publish(msg)
         pos, quat, vel, ang = (a.tolist() for a in (state.position, state.quaternion,
                                                     state.velocity, state.angular_velocity))
-        for i, odom in enumerate(self._odom_msgs):
-            odom.header.stamp = msg.header.stamp
-            p, q, v, w = odom.pose.pose.position, odom.pose.pose.orientation, \
-                odom.twist.twist.linear, odom.twist.twist.angular
-            p.x, p.y, p.z = pos[i]
-            q.x, q.y, q.z, q.w = quat[i]
-            v.x, v.y, v.z = vel[i]
-            w.x, w.y, w.z = ang[i]
-            self.odom_pubs[i].publish(odom)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        for i, writer in enumerate(self._odom_writers):
+            self.odom_pubs[i].publish(writer.pack(stamp_ns, pos[i], quat[i], vel[i], ang[i]))
         self._last_publish = time.monotonic()
 
     def destroy_node(self):

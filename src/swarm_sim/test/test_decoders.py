@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message, serialize_message
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim.control import IdGuard, StampGate
@@ -21,7 +22,9 @@ from swarm_sim.conversions import (
     fill_swarm_state,
     fill_world,
     MessageError,
+    OdometryWriter,
     read_odometry,
+    read_odometry_cdr,
     read_swarm_state,
     read_velocity_setpoint,
     read_world,
@@ -140,6 +143,55 @@ def test_odometry_decoder_returns_finite_near_unit_quaternions_or_raises(values,
     assert odom.stamp_ns == sec * 1_000_000_000 + nanosec
     assert np.all(np.isfinite(odom.position)) and np.all(np.isfinite(odom.velocity))
     assert 0.5 < np.linalg.norm(odom.quaternion) < 1.5
+
+
+
+frame_ids = st.text(st.characters(min_codepoint=32, max_codepoint=126), max_size=20)
+
+
+@given(frame_ids, frame_ids, st.lists(finite, min_size=13, max_size=13),
+       st.integers(0, 2**31 - 1), st.integers(0, 999_999_999))
+def test_odometry_writer_bytes_are_the_message_any_ros_reader_decodes(frame_id, child, values,
+                                                                     sec, nanosec):
+    data = OdometryWriter(frame_id, child).pack(sec * 1_000_000_000 + nanosec, values[:3],
+                                                values[3:7], values[7:10], values[10:])
+    msg = deserialize_message(data, Odometry)
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    v, w = msg.twist.twist.linear, msg.twist.twist.angular
+    assert (msg.header.frame_id, msg.child_frame_id) == (frame_id, child)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (sec, nanosec)
+    assert [p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z, w.x, w.y, w.z] == values
+    assert not any(msg.pose.covariance) and not any(msg.twist.covariance)
+    assert len(serialize_message(msg)) == len(data)
+
+
+@given(frame_ids, frame_ids, float_list(10), st.integers(0, 2**31 - 1))
+def test_serialized_odometry_decodes_as_the_message_does(frame_id, child, values, sec):
+    msg = Odometry()
+    msg.header.frame_id, msg.child_frame_id, msg.header.stamp.sec = frame_id, child, sec
+    p, q, v = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist.linear
+    p.x, p.y, p.z, q.x, q.y, q.z, q.w, v.x, v.y, v.z = values
+    outcomes = []
+    for decode, given_msg in ((read_odometry, msg), (read_odometry_cdr, serialize_message(msg)),
+                              (read_odometry, serialize_message(msg))):
+        try:
+            odom = decode(given_msg)
+        except MessageError as error:
+            outcomes.append(str(error))
+            continue
+        outcomes.append((odom.stamp_ns, *odom.position, *odom.quaternion, *odom.velocity))
+    assert outcomes[0] == outcomes[1] == outcomes[2]
+
+
+@given(st.binary(max_size=800))
+def test_serialized_odometry_decoder_raises_message_error_on_garbage(data):
+    good = serialize_message(Odometry())
+    for garbage in (data, good[:len(data) % len(good)], b'\x00\x00' + good[2:]):
+        try:
+            odom = read_odometry_cdr(garbage)
+        except MessageError:
+            continue
+        assert np.all(np.isfinite(odom.position)) and 0.5 < np.linalg.norm(odom.quaternion)
 
 
 @given(any_float, any_float)
