@@ -235,6 +235,59 @@ class OdometryWriter:
                                  *velocity, *angular_velocity, zeros)
 
 
+def cdr_stamp_ns(data):
+    """Sim time [ns] in the header of a serialized message that starts with one; MessageError."""
+    if data[:4] != _CDR_LE:
+        raise MessageError(f'not little-endian CDR (header {data[:4].hex()})')
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+    except struct.error:
+        raise MessageError(f'truncated message ({len(data)} bytes)') from None
+    return sec * 1_000_000_000 + nanosec
+
+
+# swarm_msgs/MotorCommand in CDR: stamp, frame_id, then 8-aligned uint64 step, int32 drone_id,
+# 8-aligned float64[4] rpm.
+_COMMAND_TAIL = struct.Struct('<Qi4x4d')
+
+
+@dataclass(frozen=True)
+class MotorCommandValues:
+    """Decoded ``swarm_msgs/MotorCommand``."""
+
+    stamp_ns: int
+    step: int
+    drone_id: int
+    rpm: tuple   # 4 floats [rpm], as sent (the simulator checks and clips them)
+
+
+class MotorCommandWriter:
+    """Serializes ``swarm_msgs/MotorCommand`` straight from numbers, as OdometryWriter does."""
+
+    def __init__(self, frame_id=''):
+        strings = _cdr_string(frame_id, 8)
+        strings += b'\x00' * (-(8 + len(strings)) % 8)
+        self._struct = struct.Struct(f'<4siI{len(strings)}s{_COMMAND_TAIL.format[1:]}')
+        self._strings = strings
+
+    def pack(self, stamp_ns, step, drone_id, rpm):
+        """Return the serialized message; ``rpm`` is 4 plain floats."""
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        return self._struct.pack(_CDR_LE, sec, nanosec, self._strings, step, drone_id, *rpm)
+
+
+def read_motor_command_cdr(data):
+    """Decode a serialized ``MotorCommand`` into :class:`MotorCommandValues`; MessageError."""
+    stamp_ns = cdr_stamp_ns(data)
+    try:
+        offset = 16 + _LENGTH.unpack_from(data, 12)[0]
+        offset += -(offset - 4) % 8
+        step, drone_id, *rpm = _COMMAND_TAIL.unpack_from(data, offset)
+    except struct.error:
+        raise MessageError(f'motor command is truncated ({len(data)} bytes)') from None
+    return MotorCommandValues(stamp_ns, step, drone_id, tuple(rpm))
+
+
 def read_odometry_cdr(data):
     """Decode a serialized ``nav_msgs/Odometry`` (bytes) as :func:`read_odometry` does."""
     try:

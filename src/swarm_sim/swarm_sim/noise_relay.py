@@ -17,18 +17,19 @@ With every sigma, the dropout and the delay at zero it is an exact pass-through.
 from dataclasses import replace
 
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim import qos
 from swarm_sim.control import IdGuard, StampGate
 from swarm_sim.controller_node import check_rates, drone_id_from
 from swarm_sim.conversions import (
+    cdr_stamp_ns,
     fill_swarm_state,
     fill_world,
     MessageError,
     read_swarm_state,
     read_world,
-    stamp_to_ns,
 )
 from swarm_sim.health import Health
 from swarm_sim.node_main import run_node
@@ -91,7 +92,9 @@ class NoiseRelayNode(Node):
         self.world_pub = self.create_publisher(World, 'observed_world', state_qos)
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
-        self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
+        # raw: every PID step's state arrives, but only a tick's is decoded (7 in 8 are not)
+        self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos,
+                                 raw=True)
         self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
         self.add_on_set_parameters_callback(
             validating_callback(NOISE_PARAMS, self._apply_noise_changes))
@@ -111,14 +114,21 @@ class NoiseRelayNode(Node):
         """Inputs rejected so far (swarm states and world)."""
         return self.health.rejected
 
-    def _on_states(self, msg):
-        t = stamp_to_ns(msg.header.stamp)
+    def _on_states(self, data):
+        try:
+            t = cdr_stamp_ns(data)
+        except MessageError as error:
+            return self.health.reject('/swarm/states', str(error))
         # Lockstep: the tick's own state. Real time: the first state of each tick period, so
         # a lost tick state (best effort) costs one PID period, not a controller period.
         skip = t % self.tick_ns if self.lockstep else t // self.tick_ns == self._period
         if self._world is None or skip:
             self.health.fed()
             return
+        try:
+            msg = deserialize_message(data, SwarmState)
+        except RuntimeError as error:   # bytes that are no SwarmState (not from a ROS writer)
+            return self.health.reject('/swarm/states', f'undecodable: {error}'[:120])
         try:
             truth = read_swarm_state(msg)
         except MessageError as error:

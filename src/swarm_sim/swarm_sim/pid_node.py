@@ -34,7 +34,7 @@ from swarm_msgs.msg import MotorCommand, World
 from swarm_sim import qos
 from swarm_sim.control import SetpointGuard, StampGate
 from swarm_sim.controller_node import check_rates, drone_id_from
-from swarm_sim.conversions import MessageError, read_velocity_setpoint
+from swarm_sim.conversions import MessageError, MotorCommandWriter, read_velocity_setpoint
 from swarm_sim.health import admit_odometry, Health
 from swarm_sim.node_main import run_node
 from swarm_sim.params import declare, Param
@@ -84,13 +84,14 @@ class PidNode(Node):
         self.guard = SetpointGuard(cfg['setpoint_timeout_s'], cfg['max_speed'])
         self._pending = None        # (stamp_ns, step, odom) waiting for its tick's cmd_vel
         self._pending_since = 0.0
-        self._last = None           # (stamp_ns, MotorCommand) of the latest odom answered
+        self._last = None           # (stamp_ns, MotorCommand bytes) of the latest odom answered
         self._controller_live = False
         self._controller_seen = False
         self._live_checked = 0.0
         self._publisher_last_seen = 0.0
         state_qos = qos.state_qos(cfg['clock'])
         self.rpm_pub = self.create_publisher(MotorCommand, 'motor_rpm', qos.COMMAND)
+        self._rpm_writer = MotorCommandWriter()   # publishes serialized commands
         # raw: the odometry arrives serialized and is decoded with struct (conversions.py)
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos, raw=True)
         self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
@@ -222,11 +223,9 @@ class PidNode(Node):
             self.altitude = altitude
         rpm = self.pid.compute(odom.position.tolist(), odom.quaternion.tolist(),
                                odom.velocity.tolist(), target, altitude)
-        msg = MotorCommand(step=step, drone_id=self.drone_id)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
-        msg.rpm = rpm
-        self.rpm_pub.publish(msg)
-        self._last = (t, msg)
+        data = self._rpm_writer.pack(t, step, self.drone_id, rpm)
+        self.rpm_pub.publish(data)
+        self._last = (t, data)
 
 
 def main(args=None):

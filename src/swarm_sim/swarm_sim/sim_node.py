@@ -24,6 +24,7 @@ simulator.
 """
 
 from collections import deque
+import math
 import time
 
 from nav_msgs.msg import Odometry
@@ -38,7 +39,9 @@ from swarm_sim import qos
 from swarm_sim.conversions import (
     fill_swarm_state,
     fill_world,
+    MessageError,
     OdometryWriter,
+    read_motor_command_cdr,
     seconds_to_stamp,
     stamp_to_ns,
 )
@@ -144,8 +147,9 @@ class SimNode(Node):
                           for i in range(self.n)]
         self.rpm_topics = [f'/drone{i}/motor_rpm' for i in range(self.n)]
         for i, topic in enumerate(self.rpm_topics):
-            self.create_subscription(MotorCommand, topic,
-                                     lambda msg, i=i: self._on_rpm(i, msg), qos.COMMAND)
+            self.create_subscription(MotorCommand, topic,   # raw: decoded with struct
+                                     lambda data, i=i: self._on_rpm(i, data), qos.COMMAND,
+                                     raw=True)
         self.create_service(ResetEpisode, '/swarm/reset', self._on_reset)
 
         self.ids = np.arange(self.n, dtype=np.int32)
@@ -214,12 +218,15 @@ class SimNode(Node):
         """Motor commands rejected so far (wrong drone id, non-finite, future or stale step)."""
         return self.health.rejected
 
-    def _on_rpm(self, i, msg):
+    def _on_rpm(self, i, data):
         topic = self.rpm_topics[i]
+        try:
+            msg = read_motor_command_cdr(data)
+        except MessageError as error:
+            return self.health.reject(topic, str(error))
         if msg.drone_id != i:
             return self.health.reject(topic, f'drone_id {msg.drone_id} on drone {i} topic')
-        rpm = np.asarray(msg.rpm, dtype=float)
-        if not np.all(np.isfinite(rpm)):
+        if not all(map(math.isfinite, msg.rpm)):
             return self.health.reject(topic, 'non-finite rotor speeds')
         if msg.step > self.step:
             return self.health.reject(topic, f'step {msg.step} is ahead of the simulator '
@@ -232,7 +239,8 @@ class SimNode(Node):
         if msg.step < self.last_command_step[i]:
             return self.health.reject(topic, f'step {msg.step} is older than the last command '
                                              f'({self.last_command_step[i]})')
-        self.rpm[i] = np.clip(rpm, 0.0, self.physics.params.max_rpm)
+        top = self.physics.params.max_rpm
+        self.rpm[i] = [min(max(r, 0.0), top) for r in msg.rpm]
         if msg.step == self.step and not self.received[i]:
             self.latencies.append(time.monotonic() - self._last_publish)
         self.last_command_step[i] = msg.step

@@ -15,14 +15,16 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from swarm_msgs.msg import SwarmState, World
+from swarm_msgs.msg import MotorCommand, SwarmState, World
 from swarm_sim.control import IdGuard, StampGate
 from swarm_sim.conversions import (
     check_ids,
     fill_swarm_state,
     fill_world,
     MessageError,
+    MotorCommandWriter,
     OdometryWriter,
+    read_motor_command_cdr,
     read_odometry,
     read_odometry_cdr,
     read_swarm_state,
@@ -192,6 +194,33 @@ def test_serialized_odometry_decoder_raises_message_error_on_garbage(data):
         except MessageError:
             continue
         assert np.all(np.isfinite(odom.position)) and 0.5 < np.linalg.norm(odom.quaternion)
+
+
+
+@given(frame_ids, st.integers(0, 2**63), st.integers(-2**31, 2**31 - 1), float_list(4),
+       st.integers(0, 2**31 - 1), st.integers(0, 999_999_999))
+def test_motor_command_bytes_round_trip_through_rclpy(frame_id, step, drone_id, rpm, sec,
+                                                      nanosec):
+    stamp_ns = sec * 1_000_000_000 + nanosec
+    data = MotorCommandWriter(frame_id).pack(stamp_ns, step, drone_id, rpm)
+    msg = deserialize_message(data, MotorCommand)
+    assert (msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec) == \
+        (frame_id, sec, nanosec)
+    assert (msg.step, msg.drone_id) == (step, drone_id)
+    np.testing.assert_array_equal(msg.rpm, rpm)   # NaN where NaN was sent
+    back = read_motor_command_cdr(serialize_message(msg))
+    assert (back.stamp_ns, back.step, back.drone_id) == (stamp_ns, step, drone_id)
+    np.testing.assert_array_equal(back.rpm, rpm)
+
+
+@given(st.binary(max_size=100))
+def test_motor_command_decoder_raises_message_error_on_garbage(data):
+    good = serialize_message(MotorCommand())
+    for garbage in (data, good[:len(data) % len(good)], b'\x00\x00' + good[2:]):
+        try:
+            read_motor_command_cdr(garbage)
+        except MessageError:
+            pass
 
 
 @given(any_float, any_float)
