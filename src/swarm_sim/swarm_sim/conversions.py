@@ -79,7 +79,13 @@ def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientat
 
 
 def read_swarm_state(msg):
-    """Decode a ``SwarmState`` message into :class:`SwarmStateArrays`; raise MessageError."""
+    """Decode a ``SwarmState`` message into :class:`SwarmStateArrays`; raise MessageError.
+
+    ``msg`` may also be the message's serialized bytes (a subscription with ``raw=True``):
+    see :func:`read_swarm_state_cdr`.
+    """
+    if isinstance(msg, bytes):
+        return read_swarm_state_cdr(msg)
     ids = np.frombuffer(msg.ids, dtype=np.int32) if len(msg.ids) else np.zeros(0, np.int32)
     n = ids.size
     if len(np.unique(ids)) != n:
@@ -92,6 +98,42 @@ def read_swarm_state(msg):
         step=int(msg.step), time=stamp_to_seconds(msg.header.stamp), ids=ids,
         position=_floats(msg.positions, 'positions', n, 3),
         velocity=_floats(msg.velocities, 'velocities', n, 3), flags=flags)
+
+
+def read_swarm_state_cdr(data):
+    """Decode a serialized ``SwarmState`` (bytes) as :func:`read_swarm_state` does.
+
+    The layout after the header (stamp, frame_id): 8-aligned uint64 step, then each sequence as
+    a 4-aligned uint32 count followed by its elements (doubles 8-aligned when there are any).
+    """
+    sec, nanosec = cdr_stamp(data)
+    try:
+        offset = 16 + _LENGTH.unpack_from(data, 12)[0]
+        offset += -(offset - 4) % 8
+        step = _STEP.unpack_from(data, offset)[0]
+        offset += 8
+        arrays = []
+        for dtype, size in ((np.int32, 4), (np.float64, 8), (np.float64, 8), (np.float64, 8),
+                            (np.uint8, 1)):   # ids, positions, velocities, orientations, flags
+            offset += -(offset - 4) % 4
+            count = _LENGTH.unpack_from(data, offset)[0]
+            offset += 4
+            if count:
+                offset += -(offset - 4) % size
+            arrays.append(np.frombuffer(data, dtype, count, offset).copy())
+            offset += count * size
+    except (struct.error, ValueError):
+        raise MessageError(f'swarm state is truncated ({len(data)} bytes)') from None
+    ids, positions, velocities, _, flags = arrays
+    n = ids.size
+    if len(np.unique(ids)) != n:
+        raise MessageError('ids contains duplicates')
+    if flags.size != n:
+        raise MessageError(f'flags has {flags.size} values, expected {n}')
+    return SwarmStateArrays(
+        step=step, time=sec + nanosec * 1e-9, ids=ids,
+        position=_floats(positions, 'positions', n, 3),
+        velocity=_floats(velocities, 'velocities', n, 3), flags=flags)
 
 
 @dataclass(frozen=True)
@@ -199,6 +241,7 @@ def _odometry(stamp_ns, values):
 _CDR_LE = b'\x00\x01\x00\x00'
 _STAMP = struct.Struct('<iI')
 _LENGTH = struct.Struct('<I')
+_STEP = struct.Struct('<Q')
 _POSE = struct.Struct('<7d')
 _TWIST = struct.Struct('<6d')
 _COVARIANCE_BYTES = 36 * 8
@@ -235,14 +278,19 @@ class OdometryWriter:
                                  *velocity, *angular_velocity, zeros)
 
 
-def cdr_stamp_ns(data):
-    """Sim time [ns] in the header of a serialized message that starts with one; MessageError."""
+def cdr_stamp(data):
+    """(sec, nanosec) of the header of a serialized message that starts with one; MessageError."""
     if data[:4] != _CDR_LE:
         raise MessageError(f'not little-endian CDR (header {data[:4].hex()})')
     try:
-        sec, nanosec = _STAMP.unpack_from(data, 4)
+        return _STAMP.unpack_from(data, 4)
     except struct.error:
         raise MessageError(f'truncated message ({len(data)} bytes)') from None
+
+
+def cdr_stamp_ns(data):
+    """Sim time [ns] in the header of a serialized message that starts with one; MessageError."""
+    sec, nanosec = cdr_stamp(data)
     return sec * 1_000_000_000 + nanosec
 
 

@@ -13,6 +13,7 @@ from rclpy.node import Node
 from swarm_msgs.msg import SwarmEvent, SwarmMetrics, SwarmState, World
 from swarm_sim import qos
 from swarm_sim.conversions import (
+    cdr_stamp,
     check_ids,
     MessageError,
     read_swarm_state,
@@ -56,7 +57,8 @@ class MetricsNode(Node):
         state_qos = qos.state_qos(cfg['clock'])
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
-        self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos)
+        self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos,
+                                 raw=True)   # decoded with NumPy (conversions.py)
         self.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
         self._last_step = -1
         self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
@@ -78,11 +80,13 @@ class MetricsNode(Node):
                 self.health.reject('/swarm/events', f'collision of unknown drones '
                                                     f'{msg.drone_id}, {msg.other_id}')
 
-    def _on_states(self, msg):
-        if self._world is None or msg.step <= self._last_step:
+    def _on_states(self, data):
+        if self._world is None:
             return
         try:
-            state = read_swarm_state(msg)
+            state = read_swarm_state(data)
+            if state.step <= self._last_step:
+                return
             check_ids(state, state.ids.size if self.metrics is None else len(self.metrics.ids))
         except MessageError as error:
             return self.health.reject('/swarm/states', str(error))
@@ -92,18 +96,18 @@ class MetricsNode(Node):
             self.metrics = EpisodeMetrics(self.reward, state.ids, world.goal,
                                           world.goal_tolerance, world.obstacle_centres,
                                           world.obstacle_radii)
-        self._last_step = msg.step
-        scored = msg.step % self.score_every == 0
+        self._last_step = state.step
+        scored = state.step % self.score_every == 0
         self.metrics.add_state(state.time, state.position, score=scored)
         if not scored:
             return   # published once per reward tick
         m = self.metrics
         cumulative = np.array([m.drones[int(i)].reward for i in state.ids])
-        out = SwarmMetrics(step=msg.step, episode_reward=m.episode_reward,
+        out = SwarmMetrics(step=state.step, episode_reward=m.episode_reward,
                            drones_at_goal=m.drones_at_goal(), collisions=m.collisions,
                            min_pair_distance=m.min_pair_distance,
                            min_obstacle_clearance=m.min_obstacle_clearance)
-        out.header.stamp = msg.header.stamp
+        out.header.stamp.sec, out.header.stamp.nanosec = cdr_stamp(data)
         out.ids = to_int32_array(state.ids)
         out.reward = to_float64_array(m.last_reward)
         out.cumulative_reward = to_float64_array(cumulative)

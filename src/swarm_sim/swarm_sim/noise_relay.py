@@ -17,7 +17,6 @@ With every sigma, the dropout and the delay at zero it is an exact pass-through.
 from dataclasses import replace
 
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim import qos
@@ -92,7 +91,7 @@ class NoiseRelayNode(Node):
         self.world_pub = self.create_publisher(World, 'observed_world', state_qos)
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
-        # raw: every PID step's state arrives, but only a tick's is decoded (7 in 8 are not)
+        # raw: every PID step's state arrives, only a tick's is decoded (conversions.py)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos,
                                  raw=True)
         self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
@@ -126,11 +125,7 @@ class NoiseRelayNode(Node):
             self.health.fed()
             return
         try:
-            msg = deserialize_message(data, SwarmState)
-        except RuntimeError as error:   # bytes that are no SwarmState (not from a ROS writer)
-            return self.health.reject('/swarm/states', f'undecodable: {error}'[:120])
-        try:
-            truth = read_swarm_state(msg)
+            truth = read_swarm_state(data)
         except MessageError as error:
             return self.health.reject('/swarm/states', str(error))
         order = self._stamps.check(t)
@@ -145,7 +140,7 @@ class NoiseRelayNode(Node):
             self.channel.reset()   # the simulator was reset: a new episode, the same noise seed
             self._last = None
         if order == StampGate.DUPLICATE and self._last is not None and \
-                self._last[0] == msg.step:
+                self._last[0] == truth.step:
             self.world_pub.publish(self._last[2])   # the simulator re-sent this step
             self.states_pub.publish(self._last[1])
             return
@@ -156,11 +151,11 @@ class NoiseRelayNode(Node):
             world, goal=obs.goal, obstacle_centres=obs.obstacle_centres))
         observed = fill_swarm_state(SwarmState(), truth.step, truth.time, truth.ids,
                                     obs.position, obs.velocity, truth.flags)
-        observed.header.stamp = msg.header.stamp
-        observed_world.header.stamp = msg.header.stamp
+        for stamped in (observed, observed_world):   # the truth's stamp, exactly
+            stamped.header.stamp.sec, stamped.header.stamp.nanosec = divmod(t, 1_000_000_000)
         self.world_pub.publish(observed_world)
         self.states_pub.publish(observed)
-        self._last = (msg.step, observed, observed_world)
+        self._last = (truth.step, observed, observed_world)
         self._period = t // self.tick_ns
 
 

@@ -206,7 +206,7 @@ class Supervisor:
         self.first_state_wall = None
         self.events = SwarmEvent
         node.create_subscription(SwarmState, '/swarm/states', self._on_states,
-                                 qos.state_qos(scenario.clock))
+                                 qos.state_qos(scenario.clock), raw=True)   # NumPy decoding
         node.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
         # Every node's counters (rejected messages, late answers, ...), latest per node.
         self.diagnostics = {}
@@ -224,11 +224,11 @@ class Supervisor:
             self.diagnostics[status.name] = {'level': ord(status.level),   # byte field
                                              'message': status.message, **values}
 
-    def _on_states(self, msg):
-        if msg.step <= self.last_step or msg.step > self.max_step:
-            return
+    def _on_states(self, data):
         try:
-            state = read_swarm_state(msg)
+            state = read_swarm_state(data)
+            if state.step <= self.last_step or state.step > self.max_step:
+                return
             check_ids(state, self.scenario.n_drones)
         except MessageError:
             self.rejected += 1
@@ -236,7 +236,7 @@ class Supervisor:
         if self.first_state_wall is None:
             self.first_state_wall = time.monotonic()
         order = np.argsort(state.ids)
-        k = msg.step
+        k = state.step
         self.position[k] = state.position[order]
         self.velocity[k] = state.velocity[order]
         self.last_step = k

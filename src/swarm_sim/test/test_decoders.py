@@ -28,6 +28,7 @@ from swarm_sim.conversions import (
     read_odometry,
     read_odometry_cdr,
     read_swarm_state,
+    read_swarm_state_cdr,
     read_velocity_setpoint,
     read_world,
     to_float64_array,
@@ -42,6 +43,7 @@ settings.load_profile('swarm')
 any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 lengths = st.integers(min_value=0, max_value=12)
+frame_ids = st.text(st.characters(min_codepoint=32, max_codepoint=126), max_size=20)
 
 
 def float_list(size):
@@ -89,6 +91,38 @@ def test_swarm_state_round_trips_exactly(args):
     np.testing.assert_array_equal(state.position, position)
     np.testing.assert_array_equal(state.velocity, velocity)
     check_ids(state, n)
+
+
+
+@given(swarm_state_messages(), frame_ids, float_list(8), st.integers(-2**31, 2**31 - 1),
+       st.integers(0, 2**32 - 1))
+def test_serialized_swarm_state_decodes_as_the_message_does(msg, frame_id, orientations, sec,
+                                                            nanosec):
+    msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec = frame_id, sec, nanosec
+    msg.orientations = to_float64_array(orientations[:len(frame_id) % 9])
+    outcomes = []
+    for decode, given_msg in ((read_swarm_state, msg),
+                              (read_swarm_state_cdr, serialize_message(msg))):
+        try:
+            state = decode(given_msg)
+        except MessageError as error:
+            outcomes.append(str(error))
+            continue
+        outcomes.append((state.step, state.time, state.ids.tolist(), state.position.tolist(),
+                         state.velocity.tolist(), state.flags.tolist()))
+    assert outcomes[0] == outcomes[1]
+
+
+@given(st.binary(max_size=300))
+def test_serialized_swarm_state_decoder_raises_message_error_on_garbage(data):
+    good = serialize_message(fill_swarm_state(SwarmState(), 3, 0.5, [0, 1], np.ones((2, 3)),
+                                              np.ones((2, 3)), [1, 1], np.ones((2, 4))))
+    for garbage in (data, good[:len(data) % len(good)], b'\x00\x01\x00\x00' + data):
+        try:
+            state = read_swarm_state_cdr(garbage)
+        except MessageError:
+            continue
+        assert state.position.shape == (state.ids.size, 3)
 
 
 @st.composite
@@ -146,9 +180,6 @@ def test_odometry_decoder_returns_finite_near_unit_quaternions_or_raises(values,
     assert np.all(np.isfinite(odom.position)) and np.all(np.isfinite(odom.velocity))
     assert 0.5 < np.linalg.norm(odom.quaternion) < 1.5
 
-
-
-frame_ids = st.text(st.characters(min_codepoint=32, max_codepoint=126), max_size=20)
 
 
 @given(frame_ids, frame_ids, st.lists(finite, min_size=13, max_size=13),
