@@ -179,7 +179,8 @@ def main(argv=None):
                     for _ in range(args.repeats)]
             entry = {'case': args.case, 'mode': mode, 'drones': n, 'executor': args.executor,
                      'controller': args.controller if args.case == 'swarm' else None,
-                     'repeats': args.repeats, 'rtf': stats([r['rtf'] for r in runs]),
+                     'repeats': args.repeats, 'duration_s': args.duration,
+                     'rtf': stats([r['rtf'] for r in runs]),
                      'cpu_per_sim_s': stats([r['cpu_per_sim_s'] for r in runs]),
                      'peak_rss_mb': max(r['peak_rss_mb'] for r in runs),
                      'late_inputs': max(r['late_inputs'] for r in runs)}

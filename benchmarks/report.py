@@ -49,6 +49,8 @@ def markdown(results):
         for row in (r for r in graph if r['case'] != 'realtime'):
             what = 'sim + PIDs (hover), composed' if row['case'] == 'hover' else \
                 f'whole graph ({row["controller"]}), {row["mode"]}'
+            if row.get('duration_s', 12.0) != 12.0:
+                what += f' ({row["duration_s"]:g} s episodes)'
             lines.append(f'| {what} | {row["drones"]} | {_fmt(row["rtf"], "x")} | '
                          f'{_fmt(row["cpu_per_sim_s"], "", 2)} | {row["peak_rss_mb"]:.0f} |')
         lines.append('')
