@@ -177,13 +177,19 @@ def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path):
     others that must fly on.
     """
     out = tmp_path / 'run'
-    process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime', '--duration', '15')
+    # 24 s: the floods run one after the other (each process finds its subscribers, then
+    # sends for 4 s) and were over 12.7-16 s into the flight (7 runs); the swarm they shook
+    # needs seconds to settle again. With 15 s the flight ended with the floods, and in 1 of 6
+    # runs a drone the floods did not touch was 0.752 m from the goal at the end.
+    process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime', '--duration', '24')
     wait_for_flight(out, 1.0)
+    flying_since = time.monotonic() - 1.0
     floods = [subprocess.run([shutil.which('ros2'), 'run', 'swarm_sim', 'flood', '--topic',
                               topic, '--kind', kind, '--rate', '10000', '--duration', '4'],
                              capture_output=True, text=True, timeout=60)
               for topic, kind in (('/drone0/cmd_vel', 'nan'),
                                   ('/drone1/motor_rpm', 'wrong-id'))]
+    floods_over_s = time.monotonic() - flying_since
     code, stderr, summary, positions = finish(process, out)
     assert code == 0 and not summary['node_deaths'], stderr   # nothing crashed
     for flood in floods:
@@ -193,13 +199,15 @@ def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path):
     counts = {name: int(re.search(r'\((\d+) rejected so far', lines[-1][1]).group(1))
               for name, lines in rejected.items()}
     assert counts.get('drone0_pid', 0) > 5000 and counts.get('sim', 0) > 5000, counts
-    # The simulator kept real time, and the flooded PID its 40 Hz: its commands were no later
-    # than those of drones nobody flooded.
+    # The simulator kept real time, and the flooded PID its 40 Hz: at most 5 % of its steps
+    # late (measured over 13 runs of 15-20 s: 0-2.5 %; the drones nobody flooded 0-1.9 %: real
+    # time on 2 cores, with the flooding process taking one).
     late = summary['late_inputs_per_drone']
     steps = positions.shape[0] - 1
     assert summary['real_time_factor'] > 0.95
-    assert late[0] <= 2 * np.mean(late[2:]) + 0.01 * steps, late
-    print(f'late inputs per drone {late}; rejected {counts}')
+    assert late[0] <= 0.05 * steps, late
+    print(f'floods over {floods_over_s:.1f} s into the flight; late inputs per drone {late}; '
+          f'rejected {counts}')
     others = [0, 2, 3, 4]
     assert np.all(at_goal(positions, others)), positions[-1]
 
