@@ -6,7 +6,9 @@ A thin adapter over :class:`swarm_sim.pid.DronePid` for one drone (run one per n
 comes from ``cmd_vel``; the altitude is held at the world's flight altitude; the yaw is held.
 
 In lockstep mode, on controller ticks the PID waits for the ``cmd_vel`` stamped with the tick
-(at most ``cmd_wait_timeout_s`` of wall time, and not at all while ``cmd_vel`` has no publisher).
+(at most ``cmd_wait_timeout_s`` of wall time, and not at all while ``cmd_vel`` has no publisher;
+at most ``first_tick_wait_s`` for a controller not discovered yet: DDS discovery among many
+starting processes can miss its first announcements and take one 3 s announcement period).
 In realtime mode it waits for it too, but at most ``realtime_cmd_wait_s`` (well inside the PID
 period: the simulator applies the answer at its next step), and only while the controller is
 sending (it sent the previous tick's setpoint): otherwise every new setpoint would act one PID
@@ -61,6 +63,9 @@ class PidNode(Node):
               'a setpoint older than this means hover in place [s sim time]', 0.0, 1e6),
         Param('cmd_wait_timeout_s', 3.0,
               "lockstep: longest wait for a tick's cmd_vel [s wall]", 0.0, 600.0),
+        Param('first_tick_wait_s', 10.0,
+              'lockstep: longest wait for a controller not discovered yet (start-up) [s wall]',
+              0.0, 600.0),
         Param('realtime_cmd_wait_s', 0.012,
               "realtime: longest wait on a controller tick for that tick's cmd_vel before "
               'answering with the setpoint in use [s wall]; 0: never wait', 0.0, 1.0),
@@ -196,13 +201,16 @@ class PidNode(Node):
         if self._pending is None:
             return
         gone = self._controller_seen and not self._controller_live
-        if gone or now - self._pending_since > self.cfg['cmd_wait_timeout_s']:
+        limit = self.cfg['cmd_wait_timeout_s'] if self._controller_seen else \
+            max(self.cfg['cmd_wait_timeout_s'], self.cfg['first_tick_wait_s'])
+        if gone or now - self._pending_since > limit:
             if not gone:
                 self._controller_unresponsive = True
                 self.get_logger().warning(
-                    f"no cmd_vel for {self._pending[0] * 1e-9:.3f} s within "
-                    f"{self.cfg['cmd_wait_timeout_s']:g} s: hovering on the failsafe, not "
-                    'waiting for the controller until it sends again')
+                    f"no cmd_vel for {self._pending[0] * 1e-9:.3f} s within {limit:g} s "
+                    f"({'a controller seen' if self._controller_seen else 'no controller found'}"
+                    '): hovering on the failsafe, not waiting for the controller until it sends '
+                    'again')
             self.late += 1
             self.health.count('late answers')
             self._answer(*self._pending)

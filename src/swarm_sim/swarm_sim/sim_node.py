@@ -98,6 +98,10 @@ class SimNode(Node):
         Param('lockstep_timeout_s', 0.0,
               "lockstep: longest wait for a drone's command [s wall]; 0 keeps the scenario's",
               0.0, 600.0),
+        Param('first_step_timeout_s', 15.0,
+              'lockstep: longest wait for the commands of step 0, while the nodes may still be '
+              "discovering each other (above the PID node's first_tick_wait_s) [s wall]",
+              0.0, 600.0),
         Param('resend_s', 0.2,
               'lockstep: re-publish the current state after this long without progress [s wall]',
               0.01, 60.0),
@@ -284,16 +288,21 @@ class SimNode(Node):
             self._live_checked = now
         if self._all_received():
             self._advance()
-        elif now - self._step_started > self.scenario.lockstep_timeout_s:
+        elif now - self._step_started > self._step_timeout():
             slow = ~self.received & self.live & ~self.unresponsive
             self.unresponsive |= slow
             self.get_logger().warning(
                 f'drones {np.flatnonzero(slow).tolist()} sent no motor command for step '
-                f'{self.step} within {self.scenario.lockstep_timeout_s:g} s: not waiting for '
+                f'{self.step} within {self._step_timeout():g} s: not waiting for '
                 'them until they answer again')
             self._advance()
         elif now - self._last_publish > self.cfg['resend_s']:
             self._publish_state()
+
+    def _step_timeout(self):
+        """Wall-clock wait for this step's commands [s]: longer for step 0 (discovery)."""
+        timeout = self.scenario.lockstep_timeout_s
+        return timeout if self.step else max(timeout, self.cfg['first_step_timeout_s'])
 
     def _ready(self):
         if self.count_subscribers('/swarm/states') < self.cfg['min_state_subscribers']:
