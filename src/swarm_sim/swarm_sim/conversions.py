@@ -108,18 +108,17 @@ def read_swarm_state_cdr(data):
     """
     sec, nanosec = cdr_stamp(data)
     try:
-        offset = 16 + _LENGTH.unpack_from(data, 12)[0]
-        offset += -(offset - 4) % 8
+        offset = _aligned(_after_string(data, 12), 8)
         step = _STEP.unpack_from(data, offset)[0]
         offset += 8
         arrays = []
         for dtype, size in ((np.int32, 4), (np.float64, 8), (np.float64, 8), (np.float64, 8),
                             (np.uint8, 1)):   # ids, positions, velocities, orientations, flags
-            offset += -(offset - 4) % 4
+            offset = _aligned(offset, 4)
             count = _LENGTH.unpack_from(data, offset)[0]
             offset += 4
             if count:
-                offset += -(offset - 4) % size
+                offset = _aligned(offset, size)
             arrays.append(np.frombuffer(data, dtype, count, offset).copy())
             offset += count * size
     except (struct.error, ValueError):
@@ -247,10 +246,20 @@ _TWIST = struct.Struct('<6d')
 _COVARIANCE_BYTES = 36 * 8
 
 
-def _cdr_string(text, offset):
-    """CDR of string ``text`` starting at payload ``offset`` (4-aligned): its bytes."""
+def _cdr_string(text):
+    """CDR of string ``text`` at a 4-aligned offset: length, bytes, NUL, padding to 4."""
     data = text.encode() + b'\x00'
     return _LENGTH.pack(len(data)) + data + b'\x00' * (-len(data) % 4)
+
+
+def _aligned(offset, size):
+    """``offset`` moved up to a multiple of ``size`` counted from the end of the 4-byte header."""
+    return offset + (-(offset - 4) % size)
+
+
+def _after_string(data, offset):
+    """Offset just past the CDR string that starts at ``offset`` (4-aligned)."""
+    return offset + 4 + _LENGTH.unpack_from(data, offset)[0]
 
 
 class OdometryWriter:
@@ -262,9 +271,8 @@ class OdometryWriter:
     """
 
     def __init__(self, frame_id, child_frame_id):
-        strings = _cdr_string(frame_id, 8)
-        strings += _cdr_string(child_frame_id, 8 + len(strings))
-        strings += b'\x00' * (-(8 + len(strings)) % 8)   # the pose starts 8-aligned
+        strings = _cdr_string(frame_id) + _cdr_string(child_frame_id)
+        strings += b'\x00' * (_aligned(12 + len(strings), 8) - 12 - len(strings))   # pose: 8
         zeros = bytes(_COVARIANCE_BYTES)
         self._struct = struct.Struct(f'<4siI{len(strings)}s7d{_COVARIANCE_BYTES}s6d'
                                      f'{_COVARIANCE_BYTES}s')
@@ -313,8 +321,8 @@ class MotorCommandWriter:
     """Serializes ``swarm_msgs/MotorCommand`` straight from numbers, as OdometryWriter does."""
 
     def __init__(self, frame_id=''):
-        strings = _cdr_string(frame_id, 8)
-        strings += b'\x00' * (-(8 + len(strings)) % 8)
+        strings = _cdr_string(frame_id)
+        strings += b'\x00' * (_aligned(12 + len(strings), 8) - 12 - len(strings))   # step: 8
         self._struct = struct.Struct(f'<4siI{len(strings)}s{_COMMAND_TAIL.format[1:]}')
         self._strings = strings
 
@@ -328,8 +336,7 @@ def read_motor_command_cdr(data):
     """Decode a serialized ``MotorCommand`` into :class:`MotorCommandValues`; MessageError."""
     stamp_ns = cdr_stamp_ns(data)
     try:
-        offset = 16 + _LENGTH.unpack_from(data, 12)[0]
-        offset += -(offset - 4) % 8
+        offset = _aligned(_after_string(data, 12), 8)
         step, drone_id, *rpm = _COMMAND_TAIL.unpack_from(data, offset)
     except struct.error:
         raise MessageError(f'motor command is truncated ({len(data)} bytes)') from None
@@ -338,15 +345,10 @@ def read_motor_command_cdr(data):
 
 def read_odometry_cdr(data):
     """Decode a serialized ``nav_msgs/Odometry`` (bytes) as :func:`read_odometry` does."""
+    sec, nanosec = cdr_stamp(data)
     try:
-        if data[:4] != _CDR_LE:
-            raise MessageError(f'odometry is not little-endian CDR (header {data[:4].hex()})')
-        sec, nanosec = _STAMP.unpack_from(data, 4)
-        offset = 12
-        for _ in range(2):   # frame_id, child_frame_id
-            offset += 4 + _LENGTH.unpack_from(data, offset)[0]
-            offset += -(offset - 4) % 4
-        offset += -(offset - 4) % 8
+        offset = _aligned(_after_string(data, 12), 4)             # past frame_id
+        offset = _aligned(_after_string(data, offset), 8)         # past child_frame_id
         pose = _POSE.unpack_from(data, offset)
         twist = _TWIST.unpack_from(data, offset + _POSE.size + _COVARIANCE_BYTES)
     except struct.error as error:
