@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from sim_clock import wait_for_sim_time  # tests/sim_clock.py
 
 
 GOAL = np.array([3.0, 3.0])
@@ -86,33 +87,6 @@ def test_run_folder_has_the_documented_summary_keys(flights):
     assert set(SUMMARY_KEYS) <= set(summary)
     assert summary['transport'] == 'ros' and summary['composed'] is True
     assert len(summary['per_drone']) == 5 and len(summary['final_goal_distance_m']) == 5
-
-
-def wait_for_sim_time(seconds, timeout_s=120.0):
-    """Block until the simulator's ``/clock`` reaches ``seconds`` [s sim time]; True if it did."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
-
-    from swarm_sim import qos
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('sim_time_probe', context=context)
-    now = [0.0]
-    node.create_subscription(Clock, '/clock', lambda m: now.__setitem__(
-        0, m.clock.sec + m.clock.nanosec * 1e-9), qos.CLOCK)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    deadline = time.monotonic() + timeout_s
-    try:
-        while now[0] < seconds and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
-    return now[0] >= seconds
 
 
 def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):

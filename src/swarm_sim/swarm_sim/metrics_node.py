@@ -86,6 +86,7 @@ class MetricsNode(Node):
         try:
             state = read_swarm_state(data)
             if state.step <= self._last_step:
+                self.health.fed()   # a re-sent state: the simulator lives, waiting
                 return
             check_ids(state, state.ids.size if self.metrics is None else len(self.metrics.ids))
         except MessageError as error:

@@ -85,6 +85,7 @@ class NoiseRelayNode(Node):
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self.lockstep = cfg['clock'] == 'lockstep'
         self._period = None   # tick period (t // tick) of the latest publication
+        self._published_ns = None   # its stamp
         self._ids = IdGuard()
         state_qos = qos.state_qos(cfg['clock'])
         self.states_pub = self.create_publisher(SwarmState, 'observed_states', state_qos)
@@ -119,8 +120,10 @@ class NoiseRelayNode(Node):
         except MessageError as error:
             return self.health.reject('/swarm/states', str(error))
         # Lockstep: the tick's own state. Real time: the first state of each tick period, so
-        # a lost tick state (best effort) costs one PID period, not a controller period.
-        skip = t % self.tick_ns if self.lockstep else t // self.tick_ns == self._period
+        # a lost tick state (best effort) costs one PID period, not a controller period; and
+        # that state again when the simulator re-sends it (step 0, until every drone answered).
+        skip = t % self.tick_ns if self.lockstep else \
+            t // self.tick_ns == self._period and t != self._published_ns
         if self._world is None or skip:
             self.health.fed()
             return
@@ -156,7 +159,7 @@ class NoiseRelayNode(Node):
         self.world_pub.publish(observed_world)
         self.states_pub.publish(observed)
         self._last = (truth.step, observed, observed_world)
-        self._period = t // self.tick_ns
+        self._period, self._published_ns = t // self.tick_ns, t
 
 
 def main(args=None):

@@ -7,9 +7,11 @@ comes from ``cmd_vel``; the altitude is held at the world's flight altitude; the
 
 In lockstep mode, on controller ticks the PID waits for the ``cmd_vel`` stamped with the tick
 (at most ``cmd_wait_timeout_s`` of wall time, and not at all while ``cmd_vel`` has no publisher;
-at most ``first_tick_wait_s`` for a controller not discovered yet: DDS discovery among many
-starting processes can miss its first announcements and take one 3 s announcement period).
-In realtime mode it waits for it too, but at most ``realtime_cmd_wait_s`` (well inside the PID
+at most ``first_tick_wait_s`` on step 0 and for a controller not discovered yet: DDS discovery
+among many starting processes can miss its first announcements and take one 3 s announcement
+period, and a controller that is up still waits for its first observation through the relay).
+In realtime mode it waits so for step 0 only (the simulator starts the wall clock once every
+drone answered step 0); later it waits at most ``realtime_cmd_wait_s`` (well inside the PID
 period: the simulator applies the answer at its next step), and only while the controller is
 sending (it sent the previous tick's setpoint): otherwise every new setpoint would act one PID
 period late, which costs the demo's drones about 2 cm of obstacle clearance and 10 cm of final
@@ -62,10 +64,11 @@ class PidNode(Node):
         Param('setpoint_timeout_s', 0.5,
               'a setpoint older than this means hover in place [s sim time]', 0.0, 1e6),
         Param('cmd_wait_timeout_s', 3.0,
-              "lockstep: longest wait for a tick's cmd_vel [s wall]", 0.0, 600.0),
-        Param('first_tick_wait_s', 10.0,
-              'lockstep: longest wait for a controller not discovered yet (start-up) [s wall]',
+              "lockstep, and step 0 in realtime: longest wait for a tick's cmd_vel [s wall]",
               0.0, 600.0),
+        Param('first_tick_wait_s', 10.0,
+              'longest wait at start-up (step 0, and a controller not discovered yet; '
+              'lockstep, and step 0 in realtime) [s wall]', 0.0, 600.0),
         Param('realtime_cmd_wait_s', 0.012,
               "realtime: longest wait on a controller tick for that tick's cmd_vel before "
               'answering with the setpoint in use [s wall]; 0: never wait', 0.0, 1.0),
@@ -106,9 +109,8 @@ class PidNode(Node):
                                  qos.LATCHED_READER)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wait_timer = None   # realtime: one shot per tick, reset when a tick is pending
-        if self.lockstep:
-            self.create_timer(0.05, self._on_timer, clock=steady)
-        elif cfg['realtime_cmd_wait_s'] > 0:
+        self.create_timer(0.05, self._on_timer, clock=steady)
+        if not self.lockstep and cfg['realtime_cmd_wait_s'] > 0:
             self._wait_timer = self.create_timer(cfg['realtime_cmd_wait_s'],
                                                  self._on_wait_timer, clock=steady)
             self._wait_timer.cancel()
@@ -161,7 +163,10 @@ class PidNode(Node):
         # takes over) until it sends a setpoint again.
         on_tick = t % self.tick_ns == 0 and self.cfg['wait_for_controller'] and (
             self.guard.setpoint is None or self.guard.setpoint[0] != t)
-        if self.lockstep:
+        # Lockstep, and step 0 in real time (the simulator starts the wall clock once every
+        # drone answered it): wait as the lockstep timeouts allow.
+        patient = self.lockstep or t == 0
+        if patient:
             expect = not self._controller_unresponsive and (
                 self._controller_live or not self._controller_seen)
         else:   # realtime: only a controller that is sending, and never for long
@@ -169,7 +174,7 @@ class PidNode(Node):
                 self.guard.setpoint[0] == t - self.tick_ns
         if on_tick and expect:
             self._pending, self._pending_since = (t, step, odom), time.monotonic()
-            if self._wait_timer is not None:
+            if self._wait_timer is not None and not patient:
                 self._wait_timer.reset()
             return
         self._answer(t, step, odom)
@@ -201,8 +206,12 @@ class PidNode(Node):
         if self._pending is None:
             return
         gone = self._controller_seen and not self._controller_live
-        limit = self.cfg['cmd_wait_timeout_s'] if self._controller_seen else \
-            max(self.cfg['cmd_wait_timeout_s'], self.cfg['first_tick_wait_s'])
+        # Start-up (no controller seen yet, or step 0, which a controller that is up may still
+        # be unable to answer: its own inputs come through the relay, another pair of processes
+        # to discover) gets the longer wait.
+        starting = not self._controller_seen or self._pending[0] == 0
+        limit = max(self.cfg['cmd_wait_timeout_s'], self.cfg['first_tick_wait_s']) if starting \
+            else self.cfg['cmd_wait_timeout_s']
         if gone or now - self._pending_since > limit:
             if not gone:
                 self._controller_unresponsive = True

@@ -14,6 +14,9 @@ Clock modes (DESIGN.md "Time and lockstep"):
   ``lockstep_timeout_s`` the step advances anyway, the missing drones count late inputs and
   are not waited for again until they answer (a hung PID costs one timeout, not one per step).
 - ``realtime``: a wall-clock timer advances one PID period per tick with the latest commands.
+  Step 0 is a handshake as in lockstep: it is re-published until every live drone's command
+  for it arrived (at most ``first_step_timeout_s``), so that the wall clock starts with every
+  drone's controller and PID connected, not while DDS discovery is still under way.
 
 In both modes a drone whose last command is older than ``motor_timeout_s`` of sim time gets its
 rotors stopped (a dead flight stack does not hover). Commands with another drone's id,
@@ -99,11 +102,13 @@ class SimNode(Node):
               "lockstep: longest wait for a drone's command [s wall]; 0 keeps the scenario's",
               0.0, 600.0),
         Param('first_step_timeout_s', 15.0,
-              'lockstep: longest wait for the commands of step 0, while the nodes may still be '
-              "discovering each other (above the PID node's first_tick_wait_s) [s wall]",
+              'longest wait for the commands of step 0, while the nodes may still be '
+              "discovering each other (above the PID node's first_tick_wait_s) [s wall]; in "
+              'realtime the wall clock starts after it',
               0.0, 600.0),
         Param('resend_s', 0.2,
-              'lockstep: re-publish the current state after this long without progress [s wall]',
+              'lockstep, and step 0 in realtime: re-publish the current state after this long '
+              'without progress [s wall]',
               0.01, 60.0),
         Param('startup_timeout_s', 30.0,
               "wait at most this long for every drone's PID to connect before step 0 [s wall]",
@@ -274,6 +279,8 @@ class SimNode(Node):
             return
         if not self.lockstep:
             now = time.monotonic()
+            if self.step == 0 and self._last_tick is None and not self._step0_answered(now):
+                return
             if self._last_tick is not None:
                 self.tick_intervals.append(now - self._last_tick)
                 if now - self._last_tick > 1.5 * self.pid_period / self.cfg['realtime_factor']:
@@ -282,10 +289,7 @@ class SimNode(Node):
             self._advance()
             return
         now = time.monotonic()
-        if now - self._live_checked > 0.2:
-            # A drone whose PID is gone is not waited for (graph queries are not free).
-            self.live = np.array([self.count_publishers(t) > 0 for t in self.rpm_topics])
-            self._live_checked = now
+        self._check_live(now)
         if self._all_received():
             self._advance()
         elif now - self._step_started > self._step_timeout():
@@ -298,6 +302,39 @@ class SimNode(Node):
             self._advance()
         elif now - self._last_publish > self.cfg['resend_s']:
             self._publish_state()
+
+    def _check_live(self, now):
+        if now - self._live_checked > 0.2:
+            # A drone whose PID is gone is not waited for (graph queries are not free).
+            self.live = np.array([self.count_publishers(t) > 0 for t in self.rpm_topics])
+            self._live_checked = now
+
+    def _step0_answered(self, now):
+        """Realtime start: True once every live drone answered step 0 (or the wait is over).
+
+        Seeing a PID's publisher does not mean its commands reach the simulator yet (discovery
+        is per direction and per pair of processes), and a drone with no command for
+        ``motor_timeout_s`` gets its rotors stopped; so, as in lockstep, step 0 is re-published
+        until every drone's command for it came back through its controller and PID, and only
+        then does the wall clock start.
+        """
+        self._check_live(now)
+        if self._all_received():
+            self.get_logger().info(f'every drone answered step 0 after '
+                                   f'{now - self._step_started:.2f} s: real time starts')
+            self._step_started = now
+            return True
+        if now - self._step_started > self.cfg['first_step_timeout_s']:
+            slow = ~self.received & self.live
+            self.get_logger().warning(
+                f'drones {np.flatnonzero(slow).tolist()} sent no motor command for step 0 '
+                f'within {self.cfg["first_step_timeout_s"]:g} s: starting real time without '
+                'them')
+            self._step_started = now
+            return True
+        if now - self._last_publish > self.cfg['resend_s']:
+            self._publish_state()
+        return False
 
     def _step_timeout(self):
         """Wall-clock wait for this step's commands [s]: longer for step 0 (discovery)."""

@@ -247,11 +247,13 @@ def test_realtime_pid_waits_briefly_for_a_sending_controllers_tick_setpoint(ros_
     def answered(step, within_s):
         return spin_until(executor, lambda: step in answers, timeout_s=within_s)
 
-    for step in range(8):            # ticks every 8 steps (5 Hz); no setpoint yet: no wait
+    odom(0)                          # step 0, the start: the PID waits for the controller
+    assert not answered(0, 0.3)      # (the simulator starts the wall clock once it answered)
+    cmd(0, 0.0)
+    assert answered(0, 5.0)
+    for step in range(1, 8):         # ticks every 8 steps (5 Hz)
         odom(step)
         assert answered(step, 5.0)
-        if step == 0:
-            cmd(0, 0.0)
     odom(8)                          # a tick, and the controller sent tick 0's: the PID waits
     assert not answered(8, 0.3)
     cmd(8, 1.0)
@@ -267,5 +269,81 @@ def test_realtime_pid_waits_briefly_for_a_sending_controllers_tick_setpoint(ros_
         odom(step)
         assert answered(step, 0.3 if step == 24 else 5.0)
     for node in (pid, probe):
+        executor.remove_node(node)
+        node.destroy_node()
+
+
+def test_realtime_episode_starts_its_clock_once_every_drone_answered_step_0(
+        ros_context, executor, tmp_path):
+    """Step 0 is re-sent, and real time waits, until the last drone's command came back.
+
+    Drone 2's ``motor_rpm`` has a publisher that says nothing yet (a PID whose commands do not
+    reach the simulator while discovery goes on); started anyway, its rotors would stop after
+    ``motor_timeout_s``.
+    """
+    from nav_msgs.msg import Odometry
+
+    from swarm_msgs.msg import MotorCommand
+
+    scenario = write_scenario(tmp_path, THREE, clock='realtime')
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value=scenario), Parameter('resend_s', value=0.1)])
+    pids = [PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
+        Parameter('clock', value='realtime'), Parameter('wait_for_controller', value=False)])
+        for i in (0, 1)]
+    probe = rclpy.create_node('start_probe', context=ros_context)
+    silent_pid = probe.create_publisher(MotorCommand, '/drone2/motor_rpm', qos.COMMAND)
+    probe.create_subscription(Odometry, '/drone2/odom', lambda m: None,
+                              qos.state_qos('realtime'))
+    sent = []
+    probe.create_subscription(SwarmState, '/swarm/states', lambda m: sent.append(m.step),
+                              qos.state_qos('realtime'))
+    for node in (sim, *pids, probe):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: sim._started, timeout_s=10.0)
+    spin_until(executor, lambda: False, timeout_s=1.0)
+    assert sim.step == 0 and sent.count(0) >= 5     # re-sent every 0.1 s, not advanced
+    hover = MotorCommand(drone_id=2, step=0, rpm=list(sim.physics.rpm[2]))
+    silent_pid.publish(hover)
+    assert spin_until(executor, lambda: sim.step >= 20, timeout_s=10.0)
+    assert max(sim.last_command_step[:2]) >= 19 and sim.late_inputs[:2].sum() <= 2
+    for node in (*pids, probe, sim):
+        executor.remove_node(node)
+        node.destroy_node()
+
+
+def test_realtime_relay_passes_on_a_re_sent_state(ros_context, executor):
+    """Real time: the relay sends the first state of a tick period, and that state again when
+    the simulator re-sends it (step 0 of the start), else a controller that missed it (best
+    effort, discovery) has nothing to answer step 0 with."""
+    from swarm_msgs.msg import World
+    from swarm_sim.conversions import fill_swarm_state, fill_world
+    from swarm_sim.testing import sample_world
+
+    relay = NoiseRelayNode(context=ros_context, namespace='/drone0', parameter_overrides=[
+        Parameter('clock', value='realtime')])
+    probe = rclpy.create_node('relay_rt_probe', context=ros_context)
+    world_pub = probe.create_publisher(World, '/swarm/world', qos.LATCHED)
+    states_pub = probe.create_publisher(SwarmState, '/swarm/states', qos.state_qos('realtime'))
+    seen = []
+    probe.create_subscription(SwarmState, '/drone0/observed_states',
+                              lambda m: seen.append(m.step), qos.state_qos('realtime'))
+    for node in (relay, probe):
+        executor.add_node(node)
+    world_pub.publish(fill_world(World(), 0.0, sample_world()))
+    assert spin_until(executor, lambda: relay._world is not None
+                      and probe.count_subscribers('/swarm/states') > 0
+                      and probe.count_publishers('/drone0/observed_states') > 0)
+
+    def state(step):
+        ids, zeros = np.arange(3), np.zeros((3, 3))
+        states_pub.publish(fill_swarm_state(SwarmState(), step, step * 0.025, ids, zeros, zeros,
+                                            np.full(3, SwarmState.FLAG_ALIVE)))
+        spin_until(executor, lambda: False, timeout_s=0.2)
+
+    for step in (0, 0, 0, 1, 2, 8, 8, 9):
+        state(step)
+    assert seen == [0, 0, 0, 8, 8]   # steps 1, 2 and 9 are inside a tick period already sent
+    for node in (relay, probe):
         executor.remove_node(node)
         node.destroy_node()
