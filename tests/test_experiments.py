@@ -26,7 +26,7 @@ def rows(folder):
 
 
 @pytest.mark.parametrize('command', [
-    ['noise-sweep', '--controllers', 'gnn_noise', 'boids', '--sigmas', '0', '0.6',
+    ['noise-sweep', '--controllers', 'gnn_noise', 'gnn_noise+kf', 'boids', '--sigmas', '0', '0.6',
      '--trials', '2', '--duration', '4'],
     ['scale', '--controllers', 'boids', '--drones', '6', '--scaled', 'gnn_scaled',
      '--scaled-drones', '7', '--trials', '1', '--duration', '4'],

@@ -73,11 +73,13 @@ def _param_text(value):
     return str(value)
 
 
-def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None):
+def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
+               filter_sigma=0.0):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``noise`` is a :class:`swarm_sim.noise.NoiseParams` for every relay; ``seed`` seeds the
-    episode and, combined with each drone id, its relay's noise.
+    episode and, combined with each drone id, its relay's noise; ``filter_sigma`` is every
+    controller's observation filter (0: none).
     """
     from swarm_sim.noise import NoiseParams
 
@@ -109,7 +111,8 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
             NodeSpec('swarm_sim', 'noise_relay', 'noise_relay', ns,
                      (*common, ('publish_hz', scenario.ctrl_hz), ('seed', seed), *noise_params)),
             NodeSpec(kind.package, kind.executable, 'controller', ns,
-                     (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, model))),
+                     (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, model),
+                      ('filter_sigma', float(filter_sigma)))),
             NodeSpec('swarm_sim', 'pid_node', 'pid', ns,
                      (*common, ('ctrl_hz', scenario.ctrl_hz))),
         ]

@@ -10,10 +10,11 @@ the command depends only on that step's data; in realtime mode it waits for it a
 ``observation_wait_s``, then acts on the newest observation (acting at once on the previous
 tick's would make every decision one controller period stale: the observation comes through the
 relay, a hop behind odom).
-Other drones without ``FLAG_ALIVE`` (rotors stopped: a dead flight stack) are left out of the
-swarm the policy sees. Inputs that do not decode (non-finite, lengths that do not match the
-ids, stale or far-future stamps) are rejected and counted (``/diagnostics``); a second without
-odom is reported.
+With ``filter_sigma`` > 0 the observations go through a Kalman filter first
+(:class:`swarm_sim.perception.ObservationFilter`). Other drones without ``FLAG_ALIVE`` (rotors
+stopped: a dead flight stack) are left out of the swarm the policy sees. Inputs that do not
+decode (non-finite, lengths that do not match the ids, stale or far-future stamps) are rejected
+and counted (``/diagnostics``); a second without odom is reported.
 A policy is any object with ``command(own, others, others_mask, goal, obstacles, obstacle_radii)``
 over a leading batch axis (see :class:`boids_expert.boids.BoidsPolicy`,
 :class:`swarm_gnn_controller.policy.GnnPolicy`).
@@ -38,6 +39,7 @@ from swarm_sim.conversions import (
 )
 from swarm_sim.health import admit_odometry, Health
 from swarm_sim.params import ConfigError, declare, Param
+from swarm_sim.perception import ObservationFilter
 
 
 COMMON_PARAMS = [
@@ -48,6 +50,10 @@ COMMON_PARAMS = [
     Param('ctrl_hz', 5, 'controller rate [Hz]; must divide pid_hz', 1, 1_000),
     Param('max_speed', 1.5, 'clip of the commanded horizontal speed [m/s]; 0 disables', 0.0,
           20.0),
+    Param('filter_sigma', 0.0,
+          'Kalman-filter the observations over time, assuming this noise sigma on the other '
+          "drones' positions [m] and velocities [m/s], the goal and the obstacles [m] "
+          '(swarm_sim.perception); 0: use them as they come', 0.0, 100.0),
     Param('observation_wait_s', 0.05,
           "realtime: longest wait on a tick for the relay's observation of that tick before "
           'acting on the newest one [s wall]; the observation takes one hop more than odom',
@@ -91,6 +97,7 @@ class ControllerNode(Node):
         self.lockstep = cfg['clock'] == 'lockstep'
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.policy = self.make_policy(cfg)
+        self.filter = ObservationFilter(cfg['filter_sigma'])
         self.ticks = 0
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         # Observations come on controller ticks (lockstep), or on the PID step that opens
@@ -134,6 +141,7 @@ class ControllerNode(Node):
         if order == StampGate.NEW_EPISODE:
             # The simulator was reset: drop what is stamped after the new episode's time.
             self._pending = self._last_cmd = None
+            self.filter.reset()
             if self._states is not None and self._states[0] > t:
                 self._states = None
             if self._world is not None and self._world[0] > t:
@@ -202,10 +210,10 @@ class ControllerNode(Node):
         states, world = self._states[1], self._world[1]
         # Others whose rotors stopped (no FLAG_ALIVE) are not part of the swarm any more.
         alive = (states.flags & SwarmState.FLAG_ALIVE) > 0
+        seen = self.filter(self._states[0] / 1e9, states.ids[alive], states.position[alive],
+                           states.velocity[alive], world.goal, world.obstacle_centres)
         velocity = self.policy.command(**policy_inputs(
-            self.drone_id, self._own[1], states.ids[alive], states.position[alive],
-            states.velocity[alive], world.goal, world.obstacle_centres,
-            world.obstacle_radii))[0]
+            self.drone_id, self._own[1], states.ids[alive], *seen, world.obstacle_radii))[0]
         velocity = clip_speed(velocity, self.cfg['max_speed'])
         msg = TwistStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)

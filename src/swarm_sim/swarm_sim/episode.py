@@ -16,6 +16,7 @@ import numpy as np
 
 from swarm_sim.control import clip_speed, policy_inputs, SetpointGuard
 from swarm_sim.noise import NoiseChannel, NoiseParams
+from swarm_sim.perception import ObservationFilter
 from swarm_sim.physics import DRONE_DRONE, SwarmPhysics
 from swarm_sim.pid import DronePid
 from swarm_sim.reward import EpisodeMetrics, RewardParams
@@ -44,12 +45,14 @@ class EpisodeResult:
 
 
 def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
-                dead_controllers=()):
+                dead_controllers=(), filter_sigma=0.0):
     """Fly one episode of ``scenario`` with ``policy`` on every drone; return EpisodeResult.
 
     ``noise`` is every relay's channel; ``seed`` (default: the scenario's) seeds the relays as
     the bring-up does; ``dead_controllers`` lists drones whose controller never answers (their
-    PID failsafe holds position).
+    PID failsafe holds position); ``filter_sigma`` > 0 runs each controller's observations
+    through a :class:`swarm_sim.perception.ObservationFilter` assuming that noise (the
+    controller node's ``filter_sigma``).
     """
     started = time.perf_counter()
     noise = NoiseParams() if noise is None else noise
@@ -64,6 +67,7 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     ctrl_every = sc.pid_steps_per_ctrl
     max_step = round(sc.duration_s * sc.pid_hz)
     channels = [NoiseChannel(noise, seed, i) for i in ids]
+    filters = [ObservationFilter(filter_sigma) for _ in ids]
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
     pids = [DronePid(pid_hz=sc.pid_hz) for _ in ids]
     metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,
@@ -85,11 +89,13 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                                               world.obstacle_centres)
                     if i in dead_controllers:
                         continue
+                    seen = filters[i](
+                        k / sc.pid_hz, ids, obs.position, obs.velocity, obs.goal,
+                        obs.obstacle_centres)
                     own = np.array([state.position[i, 0], state.position[i, 1],
                                     state.velocity[i, 0], state.velocity[i, 1]])
                     v = policy.command(**policy_inputs(
-                        i, own, ids, obs.position, obs.velocity, obs.goal,
-                        obs.obstacle_centres, world.obstacle_radii))[0]
+                        i, own, ids, *seen, world.obstacle_radii))[0]
                     guards[i].set(t_ns, clip_speed(v, loop.ctrl_max_speed))
             rpm = np.empty((n, 4))
             position, quaternion, velocity = (a.tolist() for a in (

@@ -36,8 +36,19 @@ _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
 
 
+FILTERED = '+kf'   # suffix of a controller whose observations go through the Kalman filter
+
+
 def controller_spec(text):
-    """Return (controller, model) of ``boids``, ``boids:PRESET``, ``gnn_NAME``, ``gnn:PATH``."""
+    """Return (controller, model) of ``boids``, ``boids:PRESET``, ``gnn_NAME``, ``gnn:PATH``.
+
+    A ``+kf`` suffix (``gnn_noise+kf``) filters the controller's observations with
+    :class:`swarm_sim.perception.ObservationFilter` tuned to each trial's sigma; the suffix
+    stays on the controller (``gnn+kf``), so the rows and plots keep the two apart.
+    """
+    if text.endswith(FILTERED):
+        controller, model = controller_spec(text[:-len(FILTERED)])
+        return controller + FILTERED, model
     if text == 'boids':
         return 'boids', 'default'
     if text.startswith('boids:'):
@@ -47,7 +58,15 @@ def controller_spec(text):
     if text.startswith('gnn_'):
         return 'gnn', text
     raise argparse.ArgumentTypeError(
-        f'controller {text!r}: use boids, boids:PRESET, gnn_NAME (a shipped model) or gnn:PATH')
+        f'controller {text!r}: use boids, boids:PRESET, gnn_NAME (a shipped model) or gnn:PATH, '
+        'with +kf to filter the observations')
+
+
+def split_filter(controller):
+    """Return (controller kind, filtered?) of a row's controller (``gnn+kf`` -> gnn, True)."""
+    if controller.endswith(FILTERED):
+        return controller[:-len(FILTERED)], True
+    return controller, False
 
 
 def mean_ci(values):
@@ -101,14 +120,16 @@ def _run_inproc(task):
     from swarm_sim.scenario import load_scenario
 
     controller, model, sigma, n_drones, trial, seed, duration = task
-    key = (controller, model)
+    kind, filtered = split_filter(controller)
+    key = (kind, model)
     if key not in _WORKER['policies']:
-        _WORKER['policies'][key] = policy_factory(controller)(model)
+        _WORKER['policies'][key] = policy_factory(kind)(model)
     overrides = {'n_drones': n_drones, 'seed': seed}
     if duration:
         overrides['duration_s'] = duration
     scenario = load_scenario(_WORKER['scenario_file'], overrides)
-    result = run_episode(scenario, _WORKER['policies'][key], NoiseParams.uniform_sigma(sigma))
+    result = run_episode(scenario, _WORKER['policies'][key], NoiseParams.uniform_sigma(sigma),
+                         filter_sigma=sigma if filtered else 0.0)
     summary = {**result.metrics, 'wall_time_s': result.wall_time_s}
     row = trial_row(controller, model, sigma, n_drones, trial, seed, summary,
                     result.position[-1], scenario.goal)
@@ -117,11 +138,14 @@ def _run_inproc(task):
 
 def _run_ros(task, scenario_file, out_dir, goal):
     controller, model, sigma, n_drones, trial, seed, duration = task
+    kind, filtered = split_filter(controller)
     with tempfile.TemporaryDirectory(dir=out_dir, prefix='.trial.') as run_dir:
         command = [sys.executable, '-m', 'swarm_sim.swarm_up', '--quiet', '--compose',
                    '--scenario', str(scenario_file), '--drones', str(n_drones), '--controller',
-                   controller, '--model', model, '--noise', repr(sigma), '--seed', str(seed),
+                   kind, '--model', model, '--noise', repr(sigma), '--seed', str(seed),
                    '--output', run_dir]
+        if filtered:
+            command += ['--filter-sigma', repr(sigma)]
         if duration:
             command += ['--duration', repr(duration)]
         result = subprocess.run(command, capture_output=True, text=True, timeout=1800)
@@ -211,8 +235,10 @@ def aggregate(rows, group_by):
 
 
 def _label(controller, model):
-    return 'boids' if controller == 'boids' and model == 'default' else \
-        (model if controller == 'gnn' else f'boids:{model}')
+    kind, filtered = split_filter(controller)
+    label = 'boids' if kind == 'boids' and model == 'default' else \
+        (model if kind == 'gnn' else f'boids:{model}')
+    return label + (FILTERED if filtered else '')
 
 
 def plot_metric_lines(path, stats, x_key, panels, xlabel, title):
@@ -278,7 +304,9 @@ def build_parser():
                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     sweep.add_argument('--controllers', nargs='+', type=controller_spec,
                        default=[controller_spec(c) for c in ('gnn_clean', 'gnn_noise', 'boids')],
-                       help='boids, boids:PRESET, gnn_NAME or gnn:PATH')
+                       help='boids, boids:PRESET, gnn_NAME or gnn:PATH; a +kf suffix '
+                            "(gnn_noise+kf) Kalman-filters the controller's observations, "
+                            "assuming the trial's sigma")
     sweep.add_argument('--sigmas', nargs='+', type=float,
                        default=[round(0.1 * i, 1) for i in range(11)], help='test noise sigmas')
     sweep.add_argument('--drones', type=int, default=5, help='drones per episode')
@@ -317,7 +345,7 @@ def _validate(args):
     controllers = list(args.controllers) + ([args.scaled] if args.command == 'scale' else [])
     for controller, model in controllers:
         try:
-            policy_factory(controller)(model)
+            policy_factory(split_filter(controller)[0])(model)
         except Exception as error:  # noqa: BLE001 - each policy has its own error types
             raise ValueError(f'controller {controller} ({model}): {error}') from None
 

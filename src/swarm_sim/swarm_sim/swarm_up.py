@@ -68,6 +68,9 @@ def build_parser():
     parser.add_argument('--noise', type=float, default=0.0,
                         help='Gaussian sigma on what each drone perceives of the others, the '
                              'goal and the obstacles [m, m/s]')
+    parser.add_argument('--filter-sigma', type=float, default=0.0, metavar='SIGMA',
+                        help='Kalman-filter what each controller perceives, assuming this noise '
+                             'sigma (swarm_sim.perception; e.g. the --noise value); 0: no filter')
     parser.add_argument('--dropout', type=float, default=0.0,
                         help="probability that a relay does not refresh a drone's observation "
                              '(it keeps the last one, as a lossy radio would)')
@@ -104,6 +107,9 @@ def _check_args(args):
                          '(0 keeps the scenario)')
     if not math.isfinite(args.noise) or args.noise < 0:
         raise UsageError(f'--noise {args.noise}: a sigma must be a finite number >= 0')
+    if not math.isfinite(args.filter_sigma) or args.filter_sigma < 0:
+        raise UsageError(f'--filter-sigma {args.filter_sigma}: a sigma must be a finite number '
+                         '>= 0 (0: no filter)')
     if not 0.0 <= args.dropout <= 1.0:
         raise UsageError(f'--dropout {args.dropout}: give a probability between 0 and 1')
     if args.respawn < 0:
@@ -153,7 +159,8 @@ def _summary_base(args, scenario, model, transport):
         'n_drones': scenario.n_drones, 'controller': args.controller, 'model': model,
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
-        'noise': asdict(_noise(args)), 'scenario': scenario.name,
+        'noise': asdict(_noise(args)), 'filter_sigma': args.filter_sigma,
+        'scenario': scenario.name,
     }
 
 
@@ -165,7 +172,8 @@ def run_inproc(args, scenario, model, policy, reward):
     """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
     from swarm_sim.episode import run_episode
 
-    result = run_episode(scenario, policy, _noise(args), reward=reward)
+    result = run_episode(scenario, policy, _noise(args), reward=reward,
+                         filter_sigma=args.filter_sigma)
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
@@ -269,7 +277,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     import rclpy
 
     specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
-                       scenario.seed)
+                       scenario.seed, args.filter_sigma)
     rclpy.init(args=['swarm_up'])
     node = rclpy.create_node('swarm_up')
     executor = make_executor(args.executor)
