@@ -34,10 +34,10 @@ REASON = unavailable()
 pytestmark = pytest.mark.skipif(REASON is not None, reason=f'several hosts: {REASON}')
 
 
-def assert_reached_goal_safely(summary, positions):
+def assert_reached_goal_safely(summary, positions, centroid_m=0.3):
     final = positions[-1, :, :2]
     settled = positions[-2 * PID_HZ:, :, :2].mean(axis=1)   # the centroid over the last 2 s
-    assert np.linalg.norm(settled - GOAL, axis=1).mean() <= 0.3, final
+    assert np.linalg.norm(settled - GOAL, axis=1).mean() <= centroid_m, final
     assert np.all(np.linalg.norm(final - GOAL, axis=1) <= 0.75), final
     assert summary['drones_at_goal'] == 5
     # Real time through a process per node is not repeatable: drone 4 passes the obstacle with
@@ -73,4 +73,7 @@ def test_one_drone_behind_a_slow_lossy_link_still_reaches_the_goal(hosts, tmp_pa
     if relay is not None:   # the userspace netem: the link did drop and delay frames
         assert how == 'userspace netem'
         assert relay.stats['dropped'] > 0.05 * relay.stats['seen'] > 50
-    assert_reached_goal_safely(summary, positions)
+    # The drone acting 100 ms late passes the obstacle on the far side now and then, and the
+    # swarm settles around the goal in another shape: centroid 0.32 m off (drone 4 still 0.73
+    # m from the goal, inside the tolerance) in 1 of 9 flights, 0.05-0.16 m in the others.
+    assert_reached_goal_safely(summary, positions, centroid_m=0.4)
