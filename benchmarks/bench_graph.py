@@ -129,7 +129,10 @@ def run_swarm(n, mode, controller, duration, executor_kind):
             raise RuntimeError(out.stderr[-2000:])
         summary = json.loads((Path(tmp) / 'summary.json').read_text())
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-    return {'rtf': summary['real_time_factor'], 'cpu_per_sim_s': cpu / summary['sim_time_s'],
+    # rtf: from step 1 on (swarm_up's real_time_factor); step 0, the start handshake (DDS
+    # discovery), is start_wait_s.
+    return {'rtf': summary['real_time_factor'], 'start_wait_s': summary['start_wait_s'],
+            'cpu_per_sim_s': cpu / summary['sim_time_s'],
             'late_inputs': summary['late_inputs'], 'peak_rss_mb': after.ru_maxrss / 1024,
             'collisions': summary['collisions']}
 
@@ -181,6 +184,8 @@ def main(argv=None):
                      'controller': args.controller if args.case == 'swarm' else None,
                      'repeats': args.repeats, 'duration_s': args.duration,
                      'rtf': stats([r['rtf'] for r in runs]),
+                     **({'start_wait_s': stats([r['start_wait_s'] or 0.0 for r in runs])}
+                        if args.case == 'swarm' else {}),
                      'cpu_per_sim_s': stats([r['cpu_per_sim_s'] for r in runs]),
                      'peak_rss_mb': max(r['peak_rss_mb'] for r in runs),
                      'late_inputs': max(r['late_inputs'] for r in runs)}

@@ -44,14 +44,15 @@ def markdown(results):
         lines.append('')
     graph = results.get('graph')
     if graph:
-        lines += ['| ROS graph, lockstep | N | real-time factor | CPU s per sim s | '
-                  'peak RSS [MB] |', '|---|---|---|---|---|']
+        lines += ['| ROS graph, lockstep | N | real-time factor (from step 1) | start wait [s] '
+                  '| CPU s per sim s | peak RSS [MB] |', '|---|---|---|---|---|---|']
         for row in (r for r in graph if r['case'] != 'realtime'):
             what = 'sim + PIDs (hover), composed' if row['case'] == 'hover' else \
                 f'whole graph ({row["controller"]}), {row["mode"]}'
             if row.get('duration_s', 12.0) != 12.0:
                 what += f' ({row["duration_s"]:g} s episodes)'
-            lines.append(f'| {what} | {row["drones"]} | {_fmt(row["rtf"], "x")} | '
+            wait = _fmt(row['start_wait_s'], '', 2) if 'start_wait_s' in row else '-'
+            lines.append(f'| {what} | {row["drones"]} | {_fmt(row["rtf"], "x")} | {wait} | '
                          f'{_fmt(row["cpu_per_sim_s"], "", 2)} | {row["peak_rss_mb"]:.0f} |')
         lines.append('')
     realtime = [r for r in graph or [] if r['case'] == 'realtime']

@@ -164,6 +164,18 @@ def _summary_base(args, scenario, model, transport):
     }
 
 
+def _flight_rate(supervisor, ended, pid_hz):
+    """Sim seconds per wall second from step 1 on.
+
+    Step 0 waits for every drone to answer it (DDS discovery: 0.1-3 s), in both clock modes;
+    that wait says nothing about how fast the graph flies, so it is ``start_wait_s`` instead.
+    """
+    if supervisor.flight_wall is None or supervisor.last_step < 2:
+        return 0.0
+    flown = (supervisor.last_step - 1) / pid_hz
+    return flown / max(ended - supervisor.flight_wall, 1e-9)
+
+
 def _noise(args):
     return NoiseParams.uniform_sigma(args.noise, dropout=args.dropout)
 
@@ -177,7 +189,8 @@ def run_inproc(args, scenario, model, policy, reward):
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
-               'real_time_factor': sim_time / max(result.wall_time_s, 1e-9), 'late_inputs': 0,
+               'real_time_factor': sim_time / max(result.wall_time_s, 1e-9),
+               'start_wait_s': 0.0, 'late_inputs': 0,
                'late_inputs_per_drone': [0] * scenario.n_drones,
                'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
                'diagnostics': {},
@@ -211,7 +224,8 @@ class Supervisor:
         self.late_per_drone = [0] * scenario.n_drones
         self.rejected = 0   # states and events that did not decode or name unknown drones
         self.ended = False
-        self.first_state_wall = None
+        self.first_state_wall = None    # wall time [s, monotonic] of step 0's state
+        self.flight_wall = None         # ... of step 1's: step 0 is the start handshake
         self.events = SwarmEvent
         node.create_subscription(SwarmState, '/swarm/states', self._on_states,
                                  qos.state_qos(scenario.clock), raw=True)   # NumPy decoding
@@ -243,6 +257,8 @@ class Supervisor:
             return
         if self.first_state_wall is None:
             self.first_state_wall = time.monotonic()
+        if self.flight_wall is None and state.step >= 1:
+            self.flight_wall = time.monotonic()
         order = np.argsort(state.ids)
         k = state.step
         self.position[k] = state.position[order]
@@ -353,7 +369,9 @@ def run_ros(args, scenario_file, scenario, model, reward):
     sim_time = max(k, 0) / scenario.pid_hz
     summary = {**_summary_base(args, scenario, model, 'ros'), **supervisor.metrics.summary(),
                'sim_time_s': sim_time, 'wall_time_s': wall,
-               'real_time_factor': sim_time / max(wall, 1e-9),
+               'real_time_factor': _flight_rate(supervisor, ended, scenario.pid_hz),
+               'start_wait_s': (supervisor.flight_wall - supervisor.first_state_wall
+                                if supervisor.flight_wall else None),
                'late_inputs': supervisor.late_inputs,
                'late_inputs_per_drone': supervisor.late_per_drone, 'node_deaths': deaths,
                'node_restarts': restarts, 'rejected_messages': supervisor.rejected,
@@ -392,10 +410,10 @@ class _Progress:
             return
         self.last = now
         sim_time = max(supervisor.last_step, 0) / self.scenario.pid_hz
-        wall = now - supervisor.first_state_wall
         m = supervisor.metrics
         self.bar.n = round(sim_time, 3)
-        self.bar.set_postfix_str(f'{sim_time / max(wall, 1e-9):.1f}x real time, at goal '
+        self.bar.set_postfix_str(f'{_flight_rate(supervisor, now, self.scenario.pid_hz):.1f}x '
+                                 'real time, at goal '
                                  f'{m.drones_at_goal()}/{len(m.ids)}, collisions '
                                  f'{m.collisions}', refresh=True)
 
