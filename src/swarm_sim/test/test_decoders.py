@@ -278,7 +278,9 @@ def test_one_garbage_stamp_costs_at_most_a_second_of_good_ones(n, where, garbage
     results = [(t, gate.check(t)) for t in stream]
     good_rejected = [t for t, r in results if t != garbage and r != StampGate.ACCEPT]
     assert len(good_rejected) <= 1_000_000_000 // PERIOD + 1
-    if n * PERIOD > 1_100_000_000 and stream[-1] != garbage:
+    # A garbage stamp up to a second ahead of the newest is taken as the newest: the good
+    # stream is followed again once it is more than a second past where the garbage came.
+    if n * PERIOD > min(where, n) * PERIOD + 1_000_000_000 and stream[-1] != garbage:
         assert results[-1][1] == StampGate.ACCEPT   # the gate follows the good stream again
 
 
