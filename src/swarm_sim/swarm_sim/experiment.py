@@ -46,8 +46,9 @@ def controller_spec(text):
     :class:`swarm_sim.perception.ObservationFilter` tuned to each trial's sigma; the suffix
     stays on the controller (``gnn+kf``), so the rows and plots keep the two apart.
     """
-    if text.endswith(FILTERED):
-        controller, model = controller_spec(text[:-len(FILTERED)])
+    text, filtered = split_filter(text)
+    if filtered:
+        controller, model = controller_spec(text)
         return controller + FILTERED, model
     if text == 'boids':
         return 'boids', 'default'
@@ -62,11 +63,11 @@ def controller_spec(text):
         'with +kf to filter the observations')
 
 
-def split_filter(controller):
-    """Return (controller kind, filtered?) of a row's controller (``gnn+kf`` -> gnn, True)."""
-    if controller.endswith(FILTERED):
-        return controller[:-len(FILTERED)], True
-    return controller, False
+def split_filter(text):
+    """Return (text without a ``+kf`` suffix, whether it had one): ``gnn+kf`` -> gnn, True."""
+    if text.endswith(FILTERED):
+        return text[:-len(FILTERED)], True
+    return text, False
 
 
 def mean_ci(values):

@@ -84,8 +84,7 @@ class NoiseRelayNode(Node):
         self._last = None   # (step, states msg, world msg) of the latest publication
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self.lockstep = cfg['clock'] == 'lockstep'
-        self._period = None   # tick period (t // tick) of the latest publication
-        self._published_ns = None   # its stamp
+        self._published_ns = None   # stamp of the latest publication
         self._ids = IdGuard()
         state_qos = qos.state_qos(cfg['clock'])
         self.states_pub = self.create_publisher(SwarmState, 'observed_states', state_qos)
@@ -122,8 +121,8 @@ class NoiseRelayNode(Node):
         # Lockstep: the tick's own state. Real time: the first state of each tick period, so
         # a lost tick state (best effort) costs one PID period, not a controller period; and
         # that state again when the simulator re-sends it (step 0, until every drone answered).
-        skip = t % self.tick_ns if self.lockstep else \
-            t // self.tick_ns == self._period and t != self._published_ns
+        skip = t % self.tick_ns if self.lockstep else self._published_ns is not None and \
+            t != self._published_ns and t // self.tick_ns == self._published_ns // self.tick_ns
         if self._world is None or skip:
             self.health.fed()
             return
@@ -159,7 +158,7 @@ class NoiseRelayNode(Node):
         self.world_pub.publish(observed_world)
         self.states_pub.publish(observed)
         self._last = (truth.step, observed, observed_world)
-        self._period, self._published_ns = t // self.tick_ns, t
+        self._published_ns = t
 
 
 def main(args=None):

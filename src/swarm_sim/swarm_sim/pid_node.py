@@ -194,6 +194,8 @@ class PidNode(Node):
         self._last = self._pending = None
 
     def _on_timer(self):
+        if not self.lockstep and (self._pending is None or self._pending[0] != 0):
+            return   # real time waits so on step 0 only; later ticks have the short wait timer
         now = time.monotonic()
         if now - self._live_checked > 0.2:
             # Gone means no cmd_vel publisher for a whole second: a graph query can miss a

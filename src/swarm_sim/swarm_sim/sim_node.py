@@ -277,10 +277,13 @@ class SimNode(Node):
             if time.monotonic() - self._last_publish > self.cfg['resend_s']:
                 self._publish_state()
             return
-        if not self.lockstep:
+        # Real time paces itself from step 1 on. Step 0 is a handshake in both modes: seeing a
+        # PID's publisher does not mean its commands reach the simulator yet (discovery runs per
+        # direction and per pair of processes), and a drone with no command for
+        # motor_timeout_s gets its rotors stopped; so step 0 is re-sent until every drone's
+        # command for it came back through its controller and PID.
+        if not self.lockstep and (self.step or self._last_tick is not None):
             now = time.monotonic()
-            if self.step == 0 and self._last_tick is None and not self._step0_answered(now):
-                return
             if self._last_tick is not None:
                 self.tick_intervals.append(now - self._last_tick)
                 if now - self._last_tick > 1.5 * self.pid_period / self.cfg['realtime_factor']:
@@ -290,9 +293,10 @@ class SimNode(Node):
             return
         now = time.monotonic()
         self._check_live(now)
+        waited = now - self._step_started
         if self._all_received():
             self._advance()
-        elif now - self._step_started > self._step_timeout():
+        elif waited > self._step_timeout():
             slow = ~self.received & self.live & ~self.unresponsive
             self.unresponsive |= slow
             self.get_logger().warning(
@@ -302,39 +306,14 @@ class SimNode(Node):
             self._advance()
         elif now - self._last_publish > self.cfg['resend_s']:
             self._publish_state()
+        if not self.lockstep and self.step == 1:
+            self.get_logger().info(f'step 0 answered after {waited:.2f} s: real time starts')
 
     def _check_live(self, now):
         if now - self._live_checked > 0.2:
             # A drone whose PID is gone is not waited for (graph queries are not free).
             self.live = np.array([self.count_publishers(t) > 0 for t in self.rpm_topics])
             self._live_checked = now
-
-    def _step0_answered(self, now):
-        """Realtime start: True once every live drone answered step 0 (or the wait is over).
-
-        Seeing a PID's publisher does not mean its commands reach the simulator yet (discovery
-        is per direction and per pair of processes), and a drone with no command for
-        ``motor_timeout_s`` gets its rotors stopped; so, as in lockstep, step 0 is re-published
-        until every drone's command for it came back through its controller and PID, and only
-        then does the wall clock start.
-        """
-        self._check_live(now)
-        if self._all_received():
-            self.get_logger().info(f'every drone answered step 0 after '
-                                   f'{now - self._step_started:.2f} s: real time starts')
-            self._step_started = now
-            return True
-        if now - self._step_started > self.cfg['first_step_timeout_s']:
-            slow = ~self.received & self.live
-            self.get_logger().warning(
-                f'drones {np.flatnonzero(slow).tolist()} sent no motor command for step 0 '
-                f'within {self.cfg["first_step_timeout_s"]:g} s: starting real time without '
-                'them')
-            self._step_started = now
-            return True
-        if now - self._last_publish > self.cfg['resend_s']:
-            self._publish_state()
-        return False
 
     def _step_timeout(self):
         """Wall-clock wait for this step's commands [s]: longer for step 0 (discovery)."""
