@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 import pytest
-from sim_clock import wait_for_sim_time  # tests/sim_clock.py
+from sim_clock import SimClock  # tests/sim_clock.py
 
 
 GOAL = np.array([3.0, 3.0])
@@ -65,14 +65,20 @@ def wait_for_episode(out, timeout=120):
     raise AssertionError('the simulator never started')
 
 
-def wait_for_flight(out, sim_seconds, timeout=120):
-    """Real time: wait until the swarm flew ``sim_seconds`` of sim time (read from /clock).
+@pytest.fixture
+def sim_clock():
+    """The simulator's /clock, followed from before the test starts its swarm."""
+    with SimClock() as clock:
+        yield clock
+
+
+def wait_for_flight(clock, sim_seconds, timeout=120):
+    """Wait until the swarm flew ``sim_seconds`` of sim time.
 
     Sim time, not wall time: a real-time episode starts its clock only once every drone
     answered step 0, which can take seconds of DDS discovery.
     """
-    wait_for_episode(out, timeout)
-    assert wait_for_sim_time(sim_seconds, timeout), f'the swarm never reached {sim_seconds} s'
+    assert clock.wait_for(sim_seconds, timeout), f'the swarm never reached {sim_seconds} s'
 
 
 def log_lines(out, pattern):
@@ -91,7 +97,7 @@ def at_goal(positions, ids):
     return np.linalg.norm(final - GOAL, axis=1) <= 0.75
 
 
-def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path):
+def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path, sim_clock):
     out = tmp_path / 'run'
     process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime', '--duration',
                           '20', '--respawn', '1')
@@ -99,7 +105,7 @@ def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path):
     # restarted process imports torch for seconds and, on a 2-core machine, starves the other
     # 16 processes now and then (late inputs); while the swarm skirts the obstacle (2.5-4.5 s)
     # that made a drone touch it (1 run in 4 with the kill at 2.5 s).
-    wait_for_flight(out, 5.0)
+    wait_for_flight(sim_clock, 5.0)
     os.kill(node_pid('/drone4/controller'), signal.SIGKILL)
     code, stderr, summary, positions = finish(process, out)
     assert code == 0, stderr
@@ -107,6 +113,7 @@ def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path):
     assert [r['node'] for r in summary['node_restarts']] == ['/drone4/controller']
     assert 'restarted /drone4/controller' in stderr
     # While it was down (from the setpoint timeout on, 1 s of it) drone 4 held its position ...
+    assert summary['node_deaths'][0]['sim_time_s'] >= 5.0, summary['node_deaths']
     died = round(summary['node_deaths'][0]['sim_time_s'] * PID_HZ)
     held = positions[died + 30:died + 70, 4]
     assert np.ptp(held[:, 0]) < 0.15 and np.ptp(held[:, 1]) < 0.15
@@ -120,10 +127,10 @@ def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path):
     assert summary['collisions'] <= REAL_TIME_CONTACTS, summary['per_drone']
 
 
-def test_killed_simulator_is_noticed_by_every_node_and_the_run_folder_kept(tmp_path):
+def test_killed_simulator_is_noticed_by_every_node_and_the_run_folder_kept(tmp_path, sim_clock):
     out = tmp_path / 'run'
     process = start_swarm(out, '--controller', 'boids', '--clock', 'realtime')
-    wait_for_flight(out, 3.0)
+    wait_for_flight(sim_clock, 3.0)
     killed_at = time.time()
     os.kill(node_pid('/sim'), signal.SIGKILL)
     code, stderr, summary, positions = finish(process, out)
@@ -146,13 +153,14 @@ def test_relays_losing_half_the_observations_still_reach_the_goal(tmp_path):
     assert summary['drones_at_goal'] == 5 and summary['collisions'] == 0
 
 
-def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path):
+def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path, sim_clock):
     out = tmp_path / 'run'
     process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime')
-    wait_for_flight(out, 2.0)
+    wait_for_flight(sim_clock, 2.0)
     os.kill(node_pid('/drone2/pid'), signal.SIGKILL)
     code, stderr, summary, positions = finish(process, out)
     assert code == 0, stderr
+    assert summary['node_deaths'][0]['sim_time_s'] >= 2.0, summary['node_deaths']
     died = round(summary['node_deaths'][0]['sim_time_s'] * PID_HZ)
     assert summary['late_inputs'] >= positions.shape[0] - died - 2 * PID_HZ
     assert positions[-1, 2, 2] < 0.1                          # its rotors stopped: it fell
@@ -186,7 +194,7 @@ def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path):
     assert np.all(at_goal(positions, [0, 1, 3, 4])), positions[-1]
 
 
-def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path):
+def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path, sim_clock):
     """10,000 messages/s for 4 s on one drone's cmd_vel, then on another's motor_rpm.
 
     On this 2-core machine the flooding process takes a core itself; the nodes reject what
@@ -201,7 +209,7 @@ def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path):
     # needs seconds to settle again. With 15 s the flight ended with the floods, and in 1 of 6
     # runs a drone the floods did not touch was 0.752 m from the goal at the end.
     process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime', '--duration', '24')
-    wait_for_flight(out, 1.0)
+    wait_for_flight(sim_clock, 1.0)
     flying_since = time.monotonic() - 1.0
     floods = [subprocess.run([shutil.which('ros2'), 'run', 'swarm_sim', 'flood', '--topic',
                               topic, '--kind', kind, '--rate', '10000', '--duration', '4'],

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from sim_clock import wait_for_sim_time  # tests/sim_clock.py
+from sim_clock import SimClock  # tests/sim_clock.py
 
 
 GOAL = np.array([3.0, 3.0])
@@ -93,27 +93,35 @@ def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
     out = tmp_path / 'run'
     command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
                str(out), '--controller', 'boids']
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True)
     victim = 'boids_controller --ros-args -r __ns:=/drone4 '
-    try:
-        # Killed at 3 s of sim time: the in-process runner with drone 4's controller dead
-        # from t on (Boids) has no contact and the others within 0.75 m of the goal for t in
-        # 1.5..6 s, but a contact at 1 s and a drone 0.8-0.9 m out at 7.5 and 9.5 s. (A kill
-        # on the wall clock landed anywhere in the episode: 1 run in 4 failed.)
-        assert wait_for_sim_time(3.0), 'the simulator never reached 3 s'
-        killed = subprocess.run(['pkill', '-KILL', '-f', victim]).returncode == 0
-        assert killed, 'the controller of drone 4 was never found to kill'
-        stdout, stderr = process.communicate(timeout=600)
-    finally:
-        if process.poll() is None:
-            process.kill()
+    with SimClock() as clock:   # following /clock from before the swarm starts
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   text=True)
+        try:
+            # Killed at 3 s of sim time: the in-process runner with drone 4's controller dead
+            # from t on (Boids) has no contact and the others within 0.75 m of the goal for t
+            # in 1.5..6 s, but a contact at 1 s and a drone 0.8-0.9 m out at 7.5 and 9.5 s.
+            # (A kill on the wall clock landed anywhere in the episode: 1 run in 4 failed.)
+            assert clock.wait_for(3.0), 'the simulator never reached 3 s'
+            killed = subprocess.run(['pkill', '-KILL', '-f', victim]).returncode == 0
+            killed_by = clock.now
+            assert killed, 'the controller of drone 4 was never found to kill'
+            stdout, stderr = process.communicate(timeout=600)
+        finally:
+            if process.poll() is None:
+                process.kill()
+    assert killed_by < 6.0, f'the kill landed at {killed_by:.2f} s of sim time, not 3 s'
     assert process.returncode == 0, stderr
     assert 'node /drone4/controller died' in stderr
     summary = json.loads((out / 'summary.json').read_text())
     states = np.load(out / 'states.npz')['position']
     assert [d['node'] for d in summary['node_deaths']] == ['/drone4/controller']
+    # The death is dated by the simulator's clock: not before the kill (CI once saw 0.0 s, the
+    # step of the bring-up's recorded states, which lagged the simulator by 3 s of sim time).
+    assert 3.0 <= summary['node_deaths'][0]['sim_time_s'] <= killed_by + 2.0, \
+        (summary['node_deaths'], killed_by)
     died_at = round(summary['node_deaths'][0]['sim_time_s'] * 40)
+    print(f'killed by {killed_by:.3f} s of sim time; death dated {died_at / 40:.3f} s')
     # Drone 4 holds position (PID failsafe) at its altitude from shortly after the death...
     after = states[died_at + 40:, 4]
     assert np.ptp(after[:, 0]) < 0.15 and np.ptp(after[:, 1]) < 0.15

@@ -203,6 +203,7 @@ class Supervisor:
 
     def __init__(self, node, scenario, reward):
         from diagnostic_msgs.msg import DiagnosticArray
+        from rosgraph_msgs.msg import Clock
 
         from swarm_msgs.msg import SwarmEvent, SwarmState
         from swarm_sim import qos
@@ -220,6 +221,7 @@ class Supervisor:
         self.position = np.full((self.max_step + 1, n, 3), np.nan)
         self.velocity = np.full((self.max_step + 1, n, 3), np.nan)
         self.last_step = -1
+        self.clock_s = 0.0   # the simulator's newest /clock [s]
         self.late_inputs = 0
         self.late_per_drone = [0] * scenario.n_drones
         self.rejected = 0   # states and events that did not decode or name unknown drones
@@ -234,6 +236,19 @@ class Supervisor:
         self.diagnostics = {}
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                  qos.EVENTS)
+        node.create_subscription(Clock, '/clock', self._on_clock, qos.CLOCK)
+
+    def _on_clock(self, msg):
+        self.clock_s = stamp_to_seconds(msg.clock)
+
+    @property
+    def sim_time_s(self):
+        """The simulator's sim time now, as far as this node knows [s].
+
+        The newest /clock: the recorded states can lag it by hundreds of steps, for this reader
+        is no part of the lockstep handshake (CI once dated a death at 3 s of sim time 0.0 s).
+        """
+        return max(self.clock_s, self.last_step / self.scenario.pid_hz)
 
     def _on_diagnostics(self, msg):
         for status in msg.status:
@@ -327,7 +342,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
             last_check = now
             for spec, code in graph.deaths():
                 deaths.append({'node': spec.label, 'exit_code': code,
-                               'sim_time_s': max(supervisor.last_step, 0) / scenario.pid_hz})
+                               'sim_time_s': supervisor.sim_time_s})
                 progress.log(f'warning: node {spec.label} died (exit code {code}) at sim time '
                              f'{deaths[-1]["sim_time_s"]:.2f} s'
                              + ('' if spec.drone_id is None else
