@@ -66,3 +66,18 @@ def test_noise_hurts_the_expert_in_the_sweep(tmp_path):
     assert result.returncode == 0, result.stderr
     points = {p['sigma']: p for p in json.loads((out / 'summary.json').read_text())['points']}
     assert points[1.0]['episode_reward']['mean'] < points[0.0]['episode_reward']['mean']
+
+
+def test_scale_with_models_given_as_paths_plots_each_trajectory(tmp_path):
+    from ament_index_python.packages import get_package_share_directory
+
+    from boids_expert.generate import preset_path
+
+    model = f'{get_package_share_directory("swarm_gnn_controller")}/models/gnn_scaled.pt'
+    out = tmp_path / 'scale'
+    result = experiment('scale', '--controllers', f'boids:{preset_path("default")}',
+                        '--drones', '5', '--scaled', f'gnn:{model}', '--scaled-drones', '6',
+                        '--trials', '1', '--duration', '2', '--output', str(out))
+    assert result.returncode == 0, result.stderr
+    plots = sorted(p.name for p in (out / 'trajectories').iterdir())
+    assert plots == ['boids_boids_default_n5.png', 'gnn_scaled_n6.png']

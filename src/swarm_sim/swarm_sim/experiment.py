@@ -19,6 +19,7 @@ import json
 import math
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 import tempfile
@@ -242,6 +243,13 @@ def _label(controller, model):
     return label + (FILTERED if filtered else '')
 
 
+def _file_label(controller, model):
+    """Return the label as a file name, a model given as a path named by its file stem."""
+    if os.sep in model:
+        model = Path(model).stem
+    return re.sub(r'[^\w.+-]', '_', _label(controller, model))
+
+
 def plot_metric_lines(path, stats, x_key, panels, xlabel, title):
     """Plot one panel per (metric, ylabel) against ``x_key``, a line per controller + CI."""
     import matplotlib
@@ -416,8 +424,8 @@ def _plot_scale_trajectories(out_dir, positions, scenario):
     folder = out_dir / 'trajectories'
     folder.mkdir(exist_ok=True)
     for (controller, model, n), position in positions.items():
-        plot_trajectories(folder / f'{_label(controller, model).replace(":", "_")}_n{n}.png',
-                          position, world, title=f'{_label(controller, model)}, N = {n}')
+        plot_trajectories(folder / f'{_file_label(controller, model)}_n{n}.png', position,
+                          world, title=f'{_label(controller, model)}, N = {n}')
 
 
 if __name__ == '__main__':
