@@ -21,7 +21,8 @@ from boids_expert.boids import BoidsParams, check_config_keys, read_yaml, step
 from boids_expert.cli import one_line, Parser, UsageError
 
 
-PRESETS = {'default': 'boids_default.yaml', 'thesis': 'boids_thesis.yaml'}
+PRESETS = {'default': 'boids_default.yaml', 'thesis': 'boids_thesis.yaml',
+           'scaled': 'boids_scaled.yaml'}
 DEFAULT_TRAJECTORIES = 2048
 DEFAULT_STEPS = 35
 DEFAULT_CHUNK = 2048
@@ -140,20 +141,20 @@ def config_dir() -> Path:
 
 
 def preset_path(preset: str = 'default') -> Path:
-    """Path of a shipped preset config (``default`` or ``thesis``)."""
+    """Path of a shipped preset config (``default``, ``scaled`` or ``thesis``)."""
     if preset not in PRESETS:
         raise ValueError(f'unknown preset {preset!r}; choose one of {", ".join(PRESETS)}')
     return config_dir() / PRESETS[preset]
 
 
 def load_config(path=None) -> GeneratorConfig:
-    """Read a generator YAML (``boids`` and ``sampling`` sections); default: the default preset."""
+    """Read a generator YAML (``boids`` and ``sampling`` sections); default: the default preset.
+
+    A top-level ``extends: PRESET`` (or a path relative to the file) starts from that config
+    and overrides only the keys the file gives, section by section.
+    """
     path = preset_path('default') if path is None else Path(path)
-    doc = read_yaml(path)
-    unknown = sorted(set(doc) - {'boids', 'sampling'})
-    if unknown:
-        raise ValueError(f'config {path}: unknown section(s) {", ".join(map(repr, unknown))}; '
-                         'allowed: boids, sampling')
+    doc = _read_sections(path, ())
     missing = [k for k in ('boids', 'sampling') if k not in doc]
     if missing:
         raise ValueError(f'config {path}: missing section(s) {", ".join(map(repr, missing))}')
@@ -162,6 +163,29 @@ def load_config(path=None) -> GeneratorConfig:
                                SamplingParams.from_dict(doc['sampling']))
     except (TypeError, ValueError) as exc:
         raise ValueError(f'config {path}: {exc}') from exc
+
+
+def _read_sections(path: Path, chain: tuple) -> dict:
+    """Return the ``boids`` / ``sampling`` sections of ``path``, with its ``extends`` merged."""
+    doc = read_yaml(path)
+    unknown = sorted(set(doc) - {'boids', 'sampling', 'extends'})
+    if unknown:
+        raise ValueError(f'config {path}: unknown section(s) {", ".join(map(repr, unknown))}; '
+                         'allowed: boids, sampling, extends')
+    sections = {k: doc[k] for k in ('boids', 'sampling') if k in doc}
+    for name, section in sections.items():
+        if not isinstance(section, Mapping):
+            raise ValueError(f'config {path}: section {name!r} must be a mapping')
+    if 'extends' not in doc:
+        return sections
+    base = str(doc['extends'])
+    base_path = preset_path(base) if base in PRESETS else (path.parent / base)
+    if base_path.resolve() in chain:
+        raise ValueError(f'config {path}: extends {base!r} loops back to itself')
+    merged = _read_sections(base_path, chain + (path.resolve(),))
+    for name, section in sections.items():
+        merged[name] = {**merged.get(name, {}), **section}
+    return merged
 
 
 # --------------------------------------------------------------------------- scenarios
@@ -329,8 +353,9 @@ def _build_parser() -> argparse.ArgumentParser:
                         help='generator config with boids: and sampling: sections '
                              '(default: the installed config/boids_default.yaml)')
     source.add_argument('--preset', choices=sorted(PRESETS),
-                        help='shipped config: default (metres, Crazyflie-flyable) or thesis '
-                             '(Table 3.2 units)')
+                        help='shipped config: default (metres, Crazyflie-flyable), scaled '
+                             '(default, tuned for swarms of 3-15 at one goal) or thesis (Table '
+                             '3.2 units)')
     parser.add_argument('--min-agents', type=int, metavar='A',
                         help='fewest boids per trajectory (default: from the config)')
     parser.add_argument('--max-agents', type=int, metavar='B',

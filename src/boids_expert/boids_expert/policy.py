@@ -5,7 +5,7 @@ from boids_expert.generate import load_config, preset_path, PRESETS
 
 
 def make_policy(model='default'):
-    """Return the :class:`BoidsPolicy` of a preset (``default``, ``thesis``) or a YAML path.
+    """Return the :class:`BoidsPolicy` of a preset (``default``, ``scaled``, ``thesis``) or a YAML.
 
     Raises ValueError (one line) for an unknown preset or a bad file.
     """

@@ -169,6 +169,30 @@ def test_cli_bad_input_gives_one_error_line(tmp_path, capsys, args, message):
     assert not [p for p in tmp_path.iterdir() if p.name.endswith('.tmp')]
 
 
+def test_extends_overrides_only_the_keys_given():
+    scaled, default = gen.load_config(gen.preset_path('scaled')), gen.load_config()
+    changed = {k for k, v in dataclasses.asdict(scaled.boids).items()
+               if dataclasses.asdict(default.boids)[k] != v}
+    assert changed == {'alignment_weight', 'goal_slowdown_radius'}
+    assert (scaled.boids.alignment_weight, scaled.boids.goal_slowdown_radius) == (3.0, 2.0)
+    assert (scaled.sampling.min_agents, scaled.sampling.max_agents) == (3, 15)
+    assert dataclasses.replace(scaled.sampling, min_agents=5, max_agents=5) == default.sampling
+
+
+def test_extends_a_file_next_to_it_and_refuses_loops(tmp_path):
+    (tmp_path / 'base.yaml').write_text(gen.preset_path('default').read_text())
+    (tmp_path / 'fast.yaml').write_text('extends: base.yaml\nboids: {max_speed: 2.0}\n')
+    fast = gen.load_config(tmp_path / 'fast.yaml')
+    assert fast.boids.max_speed == 2.0 and fast.boids.size == gen.load_config().boids.size
+    (tmp_path / 'a.yaml').write_text('extends: b.yaml\n')
+    (tmp_path / 'b.yaml').write_text('extends: a.yaml\n')
+    with pytest.raises(ValueError, match='loops back'):
+        gen.load_config(tmp_path / 'a.yaml')
+    (tmp_path / 'bad.yaml').write_text('extends: default\nboids: 3\n')
+    with pytest.raises(ValueError, match="section 'boids' must be a mapping"):
+        gen.load_config(tmp_path / 'bad.yaml')
+
+
 def test_cli_unwritable_output(tmp_path, capsys):
     for out in (tmp_path / 'no' / 'such' / 'dir' / 'd.npz', tmp_path):
         code, err = run(capsys, '--out', out, '-n', 4, '-t', 3)

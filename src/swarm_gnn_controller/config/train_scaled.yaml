@@ -1,6 +1,7 @@
-# gnn_scaled: trained on swarms of 3 to 12 boids (padded, masked) to scale beyond N = 5.
+# gnn_scaled: trained on swarms of 3 to 15 boids (padded, masked) of the scaled Boids preset, to
+# scale beyond N = 5 (the data: boids_expert generate --preset scaled --steps 60 --seed 3).
 #   ros2 run swarm_gnn_controller train --config train_scaled.yaml \
-#       --data train_n3-12_s3.npz --out gnn_scaled.pt
+#       --data scaled_train_n3-15_s3.npz --out gnn_scaled.pt
 # Every key is a field of swarm_gnn_controller.train.TrainConfig; flags override this file.
 seed: 0
 device: auto            # auto | cpu | cuda
