@@ -246,7 +246,8 @@ class Supervisor:
         """The simulator's sim time now, as far as this node knows [s].
 
         The newest /clock: the recorded states can lag it by hundreds of steps, for this reader
-        is no part of the lockstep handshake (CI once dated a death at 3 s of sim time 0.0 s).
+        is no part of the lockstep handshake (dated by them, a kill at 3 s of sim time once came
+        out as 0.0 s).
         """
         return max(self.clock_s, self.last_step / self.scenario.pid_hz)
 
