@@ -210,3 +210,28 @@ def test_injected_noise_changes_only_that_drones_view(ros_context):
         spinner.join(timeout=10)
         graph.stop()
         probe.destroy_node()
+
+
+def test_process_graph_starts_the_drones_once_the_simulator_is_heard(tmp_path):
+    """Process per node: the simulator first, the rest once the caller hears it (or never)."""
+    from swarm_sim.bringup import plan_graph, ProcessGraph
+    from swarm_sim.resources import scenario_path
+    from swarm_sim.scenario import load_scenario
+
+    path = scenario_path('deployment')
+    graph = ProcessGraph(plan_graph(path, load_scenario(path), 'boids'), tmp_path / 'logs')
+    asked = []
+
+    def never_heard():
+        asked.append(time.monotonic())
+        time.sleep(0.05)
+        return False
+
+    try:
+        with pytest.raises(TimeoutError, match='simulator was not heard within 1 s'):
+            graph.start(never_heard, timeout_s=1.0)
+        assert [spec.executable for spec in graph.processes] == ['sim_node']
+        assert len(asked) > 5
+    finally:
+        graph.stop()
+    assert all(p.poll() is not None for p in graph.processes.values())

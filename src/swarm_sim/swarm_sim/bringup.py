@@ -197,12 +197,31 @@ class ProcessGraph:
                 self._commands[spec], stdin=subprocess.DEVNULL, stdout=log,
                 stderr=subprocess.STDOUT, env=env, start_new_session=True)
 
-    def start(self):
-        """Start every node; raises FileNotFoundError before starting any if one is missing."""
+    def start(self, heard_simulator=None, timeout_s=30.0):
+        """Start every node; raises FileNotFoundError before starting any if one is missing.
+
+        With ``heard_simulator`` (a callable that spins the caller's node for a moment and says
+        whether the simulator's data reached it), the simulator starts first and the other
+        nodes once the caller hears it: the lockstep flight waits for the drones, not for the
+        caller, and a reader whose side of DDS discovery comes late gets the states it missed
+        seconds late (the caller's view of sim time with them). Raises TimeoutError when the
+        simulator is not heard within ``timeout_s``; returns early, starting nothing else, if
+        the simulator exits first (the caller sees it in :meth:`deaths`).
+        """
         self._commands = {spec: self.command(spec) for spec in self.specs}
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        for spec in self.specs:
+        first = [s for s in self.specs if s.executable == 'sim_node'] if heard_simulator else []
+        for spec in first:
             self._spawn(spec, 'w')
+        deadline = time.monotonic() + timeout_s
+        while first and not heard_simulator():
+            if any(self.processes[spec].poll() is not None for spec in first):
+                return
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'the simulator was not heard within {timeout_s:g} s')
+        for spec in self.specs:
+            if spec not in first:
+                self._spawn(spec, 'w')
 
     def restart(self, spec):
         """Start the node of ``spec`` again (it died); its log goes on in the same file."""

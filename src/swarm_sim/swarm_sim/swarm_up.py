@@ -205,7 +205,7 @@ class Supervisor:
         from diagnostic_msgs.msg import DiagnosticArray
         from rosgraph_msgs.msg import Clock
 
-        from swarm_msgs.msg import SwarmEvent, SwarmState
+        from swarm_msgs.msg import SwarmEvent, SwarmState, World
         from swarm_sim import qos
 
         self.node = node
@@ -222,6 +222,8 @@ class Supervisor:
         self.velocity = np.full((self.max_step + 1, n, 3), np.nan)
         self.last_step = -1
         self.clock_s = 0.0   # the simulator's newest /clock [s]
+        self.taken = 0       # messages taken so far, of every topic (see _drain)
+        self.heard_simulator = False   # its latched /swarm/world arrived
         self.late_inputs = 0
         self.late_per_drone = [0] * scenario.n_drones
         self.rejected = 0   # states and events that did not decode or name unknown drones
@@ -237,8 +239,14 @@ class Supervisor:
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                  qos.EVENTS)
         node.create_subscription(Clock, '/clock', self._on_clock, qos.CLOCK)
+        node.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED_READER)
+
+    def _on_world(self, msg):
+        self.taken += 1
+        self.heard_simulator = True
 
     def _on_clock(self, msg):
+        self.taken += 1
         self.clock_s = stamp_to_seconds(msg.clock)
 
     @property
@@ -246,12 +254,12 @@ class Supervisor:
         """The simulator's sim time now, as far as this node knows [s].
 
         The newest /clock: the recorded states can lag it by hundreds of steps, for this reader
-        is no part of the lockstep handshake (dated by them, a kill at 3 s of sim time once came
-        out as 0.0 s).
+        is no part of the lockstep handshake.
         """
         return max(self.clock_s, self.last_step / self.scenario.pid_hz)
 
     def _on_diagnostics(self, msg):
+        self.taken += 1
         for status in msg.status:
             values = {}
             for kv in status.values:
@@ -263,6 +271,7 @@ class Supervisor:
                                              'message': status.message, **values}
 
     def _on_states(self, data):
+        self.taken += 1
         try:
             state = read_swarm_state(data)
             if state.step <= self.last_step or state.step > self.max_step:
@@ -284,6 +293,7 @@ class Supervisor:
                                score=k % self.score_every == 0)
 
     def _on_event(self, msg):
+        self.taken += 1
         kinds = self.events
         if msg.kind in (kinds.COLLISION_DRONE_DRONE, kinds.COLLISION_DRONE_OBSTACLE,
                         kinds.COLLISION_GROUND):
@@ -302,6 +312,21 @@ class Supervisor:
     def done(self):
         """True once the episode ended and its last state was recorded."""
         return self.ended and self.last_step >= self.max_step
+
+
+def _drain(executor, taken, budget_s=1.0):
+    """Run the callbacks of what already arrived (for at most ``budget_s`` of wall time).
+
+    ``taken()`` counts the messages the process took so far. A bring-up starved of CPU finds a
+    backlog when it runs again: a death is dated after it, else by the state of seconds ago
+    (CI saw a kill at 3 s of sim time dated 0.0 s).
+    """
+    deadline = time.monotonic() + budget_s
+    while time.monotonic() < deadline:
+        before = taken()
+        executor.spin_once(timeout_sec=0.0)
+        if taken() == before:
+            return
 
 
 def run_ros(args, scenario_file, scenario, model, reward):
@@ -328,20 +353,29 @@ def run_ros(args, scenario_file, scenario, model, reward):
     deaths, restarts, failure = [], [], None
     progress = _Progress(scenario, quiet=args.quiet)
     started = time.monotonic()
+
+    def heard_simulator():
+        executor.spin_once(timeout_sec=0.05)
+        return supervisor.heard_simulator
+
     try:
-        graph.start()
+        try:
+            graph.start() if args.compose else graph.start(heard_simulator)
+        except TimeoutError as error:
+            failure = f'{error}; see its log in {Path(args.output) / "logs"}'
         progress.log(f'{len(specs)} nodes {"composed in one process" if args.compose else "in "}'
                      f'{"" if args.compose else f"{len(specs)} processes"}; '
                      f'{scenario.n_drones} drones, {args.controller} ({model}), '
                      f'{scenario.clock}, noise {args.noise:g}')
         last_check = 0.0
-        while not supervisor.done:
+        while failure is None and not supervisor.done:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
             if now - last_check < 0.2:
                 continue   # keep the loop on the messages; look at the processes at 5 Hz
             last_check = now
             for spec, code in graph.deaths():
+                _drain(executor, lambda: supervisor.taken + (recorder.count if recorder else 0))
                 deaths.append({'node': spec.label, 'exit_code': code,
                                'sim_time_s': supervisor.sim_time_s})
                 progress.log(f'warning: node {spec.label} died (exit code {code}) at sim time '
