@@ -54,17 +54,6 @@ def node_pid(label):
     return pids[0] if pids else None
 
 
-def wait_for_episode(out, timeout=120):
-    """Wait until the simulator logged the start of the episode."""
-    log = Path(out) / 'logs' / 'sim.log'
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if log.exists() and 'episode started' in log.read_text():
-            return
-        time.sleep(0.1)
-    raise AssertionError('the simulator never started')
-
-
 @pytest.fixture
 def sim_clock():
     """The simulator's /clock, followed from before the test starts its swarm."""
@@ -169,16 +158,15 @@ def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path, sim_clock
     assert sum(summary['per_drone'][i]['collisions'] for i in others) <= REAL_TIME_CONTACTS
 
 
-def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path):
+def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path, sim_clock):
     out = tmp_path / 'run'
     # Boids: cohesion would pull the others towards the fallen drone if it stayed in their
     # view; without FLAG_ALIVE it is out of the swarm.
     process = start_swarm(out, '--controller', 'boids')
-    wait_for_episode(out)
-    time.sleep(0.5)   # lockstep runs faster than real time: within the first seconds of flight
+    wait_for_flight(sim_clock, 1.0)
     pid = node_pid('/drone2/pid')
     os.kill(pid, signal.SIGSTOP)   # alive for DDS, silent: the simulator has to time out
-    started = time.monotonic()
+    hung_at, started = sim_clock.now, time.monotonic()
     try:
         code, stderr, summary, positions = finish(process, out)
     finally:
@@ -191,6 +179,8 @@ def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path):
     timeouts = log_lines(out, r'sent no motor command .* not waiting for them')
     assert [line for _, line in timeouts['sim']][0].count('[2]') == 1
     assert summary['late_inputs'] > 100
+    print(f"hung at sim time {hung_at:.2f} s; others at the goal "
+          f"{at_goal(positions, [0, 1, 3, 4]).tolist()}; contacts {summary['collisions']}")
     assert np.all(at_goal(positions, [0, 1, 3, 4])), positions[-1]
 
 
