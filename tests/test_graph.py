@@ -5,8 +5,10 @@ Each flight is the thesis's deployment scenario (5 drones, lockstep, 12 s) start
 """
 
 import json
+import os
 from pathlib import Path
 import shutil
+import signal
 import subprocess
 import threading
 import time
@@ -102,10 +104,14 @@ def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
             # from t on (Boids) has no contact and the others within 0.75 m of the goal for t
             # in 1.5..6 s, but a contact at 1 s and a drone 0.8-0.9 m out at 7.5 and 9.5 s.
             # (A kill on the wall clock landed anywhere in the episode: 1 run in 4 failed.)
+            # Found first, killed with one system call: pkill's scan of /proc took up to 2 s
+            # of lockstep sim time on a loaded machine.
+            assert clock.wait_for(0.2), 'the simulator never started flying'
+            found = subprocess.run(['pgrep', '-f', victim], capture_output=True, text=True)
+            assert found.stdout.split(), 'the controller of drone 4 was never found to kill'
             assert clock.wait_for(3.0), 'the simulator never reached 3 s'
-            killed = subprocess.run(['pkill', '-KILL', '-f', victim]).returncode == 0
+            os.kill(int(found.stdout.split()[0]), signal.SIGKILL)
             killed_by = clock.now
-            assert killed, 'the controller of drone 4 was never found to kill'
             stdout, stderr = process.communicate(timeout=600)
         finally:
             if process.poll() is None:
