@@ -354,13 +354,13 @@ def run_ros(args, scenario_file, scenario, model, reward):
     progress = _Progress(scenario, quiet=args.quiet)
     started = time.monotonic()
 
-    def heard_simulator():
+    def heard_yet():   # spins the bring-up's node a moment: has the simulator been heard?
         executor.spin_once(timeout_sec=0.05)
         return supervisor.heard_simulator
 
     try:
         try:
-            graph.start() if args.compose else graph.start(heard_simulator)
+            graph.start() if args.compose else graph.start(heard_yet)
         except TimeoutError as error:
             failure = f'{error}; see its log in {Path(args.output) / "logs"}'
         progress.log(f'{len(specs)} nodes {"composed in one process" if args.compose else "in "}'
