@@ -26,8 +26,8 @@ def rows(folder):
 
 
 @pytest.mark.parametrize('command', [
-    ['noise-sweep', '--controllers', 'gnn_noise', 'gnn_noise+kf', 'boids', '--sigmas', '0', '0.6',
-     '--trials', '2', '--duration', '4'],
+    ['noise-sweep', '--controllers', 'gnn_noise', 'gnn_noise+kf', 'gnn_noise+kf+shield', 'boids',
+     '--sigmas', '0', '0.6', '--trials', '2', '--duration', '4'],
     ['scale', '--controllers', 'boids', '--drones', '6', '--scaled', 'gnn_scaled',
      '--scaled-drones', '7', '--trials', '1', '--duration', '4'],
 ], ids=['noise-sweep', 'scale'])
@@ -45,6 +45,31 @@ def test_ros_and_inproc_transports_agree(tmp_path, command):
     assert summary['points'] and all(p['trials'] >= 1 for p in summary['points'])
     figure = 'noise_sweep.png' if command[0] == 'noise-sweep' else 'scale.png'
     assert (inproc / figure).stat().st_size > 10_000
+
+
+def test_controller_suffixes_parse_in_either_order():
+    from swarm_sim.experiment import controller_spec
+
+    assert controller_spec('gnn_noise+kf+shield') == ('gnn+kf+shield', 'gnn_noise')
+    assert controller_spec('gnn_noise+shield+kf') == ('gnn+kf+shield', 'gnn_noise')
+    assert controller_spec('boids+shield') == ('boids+shield', 'default')
+    for text in ('gnn_noise+kf+kf', 'boids+ekf'):
+        with pytest.raises(Exception, match='unknown or repeated suffix'):
+            controller_spec(text)
+
+
+def test_the_shield_keeps_the_noisy_swarm_apart_at_sigma_0_8(tmp_path):
+    """Issue 7's target in small: with the filter, gnn_noise touches in 3 of these 6 trials;
+    shielded as well, in none (20 trials: 13 and 1)."""
+    out = tmp_path / 'sweep'
+    result = experiment('noise-sweep', '--controllers', 'gnn_noise+kf', 'gnn_noise+kf+shield',
+                        '--sigmas', '0.8', '--trials', '6', '--output', str(out))
+    assert result.returncode == 0, result.stderr
+    collided = {}
+    for row in rows(out):
+        collided.setdefault(row['controller'], []).append(int(row['collided']))
+    assert sum(collided['gnn+kf']) >= 3
+    assert sum(collided['gnn+kf+shield']) == 0
 
 
 def test_rerun_skips_finished_trials_and_refuses_another_experiment(tmp_path):

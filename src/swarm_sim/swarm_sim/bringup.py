@@ -74,14 +74,16 @@ def _param_text(value):
 
 
 def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
-               filter_sigma=0.0):
+               filter_sigma=0.0, shield=False):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``noise`` is a :class:`swarm_sim.noise.NoiseParams` for every relay; ``seed`` seeds the
     episode and, combined with each drone id, its relay's noise; ``filter_sigma`` is every
-    controller's observation filter (0: none).
+    controller's observation filter (0: none); ``shield`` turns on every controller's safety
+    shield with the defaults of :class:`swarm_sim.safety.SafetyParams`.
     """
     from swarm_sim.noise import NoiseParams
+    from swarm_sim.safety import SafetyParams
 
     kind = CONTROLLERS[controller]
     model = model or kind.default_model
@@ -112,7 +114,8 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
                      (*common, ('publish_hz', scenario.ctrl_hz), ('seed', seed), *noise_params)),
             NodeSpec(kind.package, kind.executable, 'controller', ns,
                      (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, model),
-                      ('filter_sigma', float(filter_sigma)))),
+                      ('filter_sigma', float(filter_sigma)),
+                      ('safety_distance', SafetyParams().distance if shield else 0.0))),
             NodeSpec('swarm_sim', 'pid_node', 'pid', ns,
                      (*common, ('ctrl_hz', scenario.ctrl_hz))),
         ]

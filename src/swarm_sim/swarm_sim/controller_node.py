@@ -11,10 +11,11 @@ the command depends only on that step's data; in realtime mode it waits for it a
 tick's would make every decision one controller period stale: the observation comes through the
 relay, a hop behind odom).
 With ``filter_sigma`` > 0 the observations go through a Kalman filter first
-(:class:`swarm_sim.perception.ObservationFilter`). Other drones without ``FLAG_ALIVE`` (rotors
-stopped: a dead flight stack) are left out of the swarm the policy sees. Inputs that do not
-decode (non-finite, lengths that do not match the ids, stale or far-future stamps) are rejected
-and counted (``/diagnostics``); a second without odom is reported.
+(:class:`swarm_sim.perception.ObservationFilter`); with ``safety_distance`` > 0 the policy's
+command goes through the safety shield last (:mod:`swarm_sim.safety`). Other drones without
+``FLAG_ALIVE`` (rotors stopped: a dead flight stack) are left out of the swarm the policy sees.
+Inputs that do not decode (non-finite, lengths that do not match the ids, stale or far-future
+stamps) are rejected and counted (``/diagnostics``); a second without odom is reported.
 A policy is any object with ``command(own, others, others_mask, goal, obstacles, obstacle_radii)``
 over a leading batch axis (see :class:`boids_expert.boids.BoidsPolicy`,
 :class:`swarm_gnn_controller.policy.GnnPolicy`).
@@ -40,6 +41,7 @@ from swarm_sim.conversions import (
 from swarm_sim.health import admit_odometry, Health
 from swarm_sim.params import ConfigError, declare, Param
 from swarm_sim.perception import ObservationFilter
+from swarm_sim.safety import SafetyParams, shield
 
 
 COMMON_PARAMS = [
@@ -54,6 +56,17 @@ COMMON_PARAMS = [
           'Kalman-filter the observations over time, assuming this noise sigma on the other '
           "drones' positions [m] and velocities [m/s], the goal and the obstacles [m] "
           '(swarm_sim.perception); 0: use them as they come', 0.0, 100.0),
+    Param('safety_distance', 0.0,
+          "safety shield (swarm_sim.safety): margin kept from the other drones' estimated "
+          'centres [m], widened by safety_sigmas standard deviations of the estimates; '
+          '0: no shield (0.25 is what swarm_up --shield sets)', 0.0, 10.0),
+    Param('safety_sigmas', SafetyParams.sigmas,
+          "safety shield: the estimates' position standard deviations added to the margins",
+          0.0, 10.0),
+    Param('safety_gain', SafetyParams.gain,
+          'safety shield: closing speed allowed per metre outside a margin [1/s]', 0.01, 100.0),
+    Param('safety_obstacle_distance', SafetyParams.obstacle_distance,
+          'safety shield: margin kept from obstacle surfaces [m]', 0.0, 10.0),
     Param('observation_wait_s', 0.05,
           "realtime: longest wait on a tick for the relay's observation of that tick before "
           'acting on the newest one [s wall]; the observation takes one hop more than odom',
@@ -98,6 +111,8 @@ class ControllerNode(Node):
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.policy = self.make_policy(cfg)
         self.filter = ObservationFilter(cfg['filter_sigma'])
+        self.safety = SafetyParams(cfg['safety_distance'], cfg['safety_sigmas'],
+                                   cfg['safety_gain'], cfg['safety_obstacle_distance'])
         self.ticks = 0
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         # Observations come on controller ticks (lockstep), or on the PID step that opens
@@ -214,6 +229,8 @@ class ControllerNode(Node):
                            states.velocity[alive], world.goal, world.obstacle_centres)
         velocity = self.policy.command(**policy_inputs(
             self.drone_id, self._own[1], states.ids[alive], *seen, world.obstacle_radii))[0]
+        velocity = shield(velocity, self.drone_id, self._own[1], states.ids[alive], seen[0],
+                          seen[3], world.obstacle_radii, self.filter.position_std(), self.safety)
         velocity = clip_speed(velocity, self.cfg['max_speed'])
         msg = TwistStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)

@@ -20,6 +20,7 @@ from swarm_sim.perception import ObservationFilter
 from swarm_sim.physics import DRONE_DRONE, SwarmPhysics
 from swarm_sim.pid import DronePid
 from swarm_sim.reward import EpisodeMetrics, RewardParams
+from swarm_sim.safety import SafetyParams, shield
 from swarm_sim.world import world_arrays
 
 
@@ -45,19 +46,21 @@ class EpisodeResult:
 
 
 def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
-                dead_controllers=(), filter_sigma=0.0):
+                dead_controllers=(), filter_sigma=0.0, safety=None):
     """Fly one episode of ``scenario`` with ``policy`` on every drone; return EpisodeResult.
 
     ``noise`` is every relay's channel; ``seed`` (default: the scenario's) seeds the relays as
     the bring-up does; ``dead_controllers`` lists drones whose controller never answers (their
     PID failsafe holds position); ``filter_sigma`` > 0 runs each controller's observations
     through a :class:`swarm_sim.perception.ObservationFilter` assuming that noise (the
-    controller node's ``filter_sigma``).
+    controller node's ``filter_sigma``); ``safety`` (:class:`swarm_sim.safety.SafetyParams`)
+    shields every command (the controller node's ``safety_*`` parameters; default off).
     """
     started = time.perf_counter()
     noise = NoiseParams() if noise is None else noise
     reward = RewardParams() if reward is None else reward
     loop = LoopParams() if loop is None else loop
+    safety = SafetyParams(distance=0.0) if safety is None else safety
     sc = scenario
     seed = sc.seed if seed is None else int(seed)
     n = sc.n_drones
@@ -96,6 +99,8 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                                     state.velocity[i, 0], state.velocity[i, 1]])
                     v = policy.command(**policy_inputs(
                         i, own, ids, *seen, world.obstacle_radii))[0]
+                    v = shield(v, i, own, ids, seen[0], seen[3], world.obstacle_radii,
+                               filters[i].position_std(), safety)
                     guards[i].set(t_ns, clip_speed(v, loop.ctrl_max_speed))
             rpm = np.empty((n, 4))
             position, quaternion, velocity = (a.tolist() for a in (

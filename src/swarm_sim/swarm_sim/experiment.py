@@ -37,20 +37,26 @@ _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
 
 
-FILTERED = '+kf'   # suffix of a controller whose observations go through the Kalman filter
+FILTERED = '+kf'       # suffix: the observations go through the Kalman filter
+SHIELDED = '+shield'   # suffix: the commands go through the safety shield
 
 
 def controller_spec(text):
     """Return (controller, model) of ``boids``, ``boids:PRESET``, ``gnn_NAME``, ``gnn:PATH``.
 
     A ``+kf`` suffix (``gnn_noise+kf``) filters the controller's observations with
-    :class:`swarm_sim.perception.ObservationFilter` tuned to each trial's sigma; the suffix
-    stays on the controller (``gnn+kf``), so the rows and plots keep the two apart.
+    :class:`swarm_sim.perception.ObservationFilter` tuned to each trial's sigma; a ``+shield``
+    suffix checks its commands with the safety shield (:mod:`swarm_sim.safety`, default
+    parameters); ``gnn_noise+kf+shield`` does both. The suffixes stay on the controller
+    (``gnn+kf+shield``), so the rows and plots keep the variants apart.
     """
-    text, filtered = split_filter(text)
-    if filtered:
-        controller, model = controller_spec(text)
-        return controller + FILTERED, model
+    base, filtered, shielded = split_suffixes(text)
+    if re.search(r'\+[A-Za-z]+$', base):   # not in a path: gnn:/runs/a+b/model.pt
+        raise argparse.ArgumentTypeError(
+            f'controller {text!r}: unknown or repeated suffix; use +kf and/or +shield, once each')
+    if filtered or shielded:
+        controller, model = controller_spec(base)
+        return controller + suffixes(filtered, shielded), model
     if text == 'boids':
         return 'boids', 'default'
     if text.startswith('boids:'):
@@ -61,14 +67,25 @@ def controller_spec(text):
         return 'gnn', text
     raise argparse.ArgumentTypeError(
         f'controller {text!r}: use boids, boids:PRESET, gnn_NAME (a shipped model) or gnn:PATH, '
-        'with +kf to filter the observations')
+        'with +kf to filter the observations and/or +shield for the safety shield')
 
 
-def split_filter(text):
-    """Return (text without a ``+kf`` suffix, whether it had one): ``gnn+kf`` -> gnn, True."""
-    if text.endswith(FILTERED):
-        return text[:-len(FILTERED)], True
-    return text, False
+def split_suffixes(text):
+    """Return (text without its suffixes, +kf given, +shield given), in either order.
+
+    ``gnn+kf+shield`` -> ``('gnn', True, True)``.
+    """
+    found = {FILTERED: False, SHIELDED: False}
+    while True:
+        suffix = next((s for s in found if text.endswith(s) and not found[s]), None)
+        if suffix is None:
+            return text, found[FILTERED], found[SHIELDED]
+        text, found[suffix] = text[:-len(suffix)], True
+
+
+def suffixes(filtered, shielded):
+    """Return the canonical suffix text: ``+kf``, ``+shield``, ``+kf+shield`` or ``''``."""
+    return (FILTERED if filtered else '') + (SHIELDED if shielded else '')
 
 
 def mean_ci(values):
@@ -119,10 +136,11 @@ def _run_inproc(task):
     from swarm_sim.bringup import policy_factory
     from swarm_sim.episode import run_episode
     from swarm_sim.noise import NoiseParams
+    from swarm_sim.safety import SafetyParams
     from swarm_sim.scenario import load_scenario
 
     controller, model, sigma, n_drones, trial, seed, duration = task
-    kind, filtered = split_filter(controller)
+    kind, filtered, shielded = split_suffixes(controller)
     key = (kind, model)
     if key not in _WORKER['policies']:
         _WORKER['policies'][key] = policy_factory(kind)(model)
@@ -131,7 +149,8 @@ def _run_inproc(task):
         overrides['duration_s'] = duration
     scenario = load_scenario(_WORKER['scenario_file'], overrides)
     result = run_episode(scenario, _WORKER['policies'][key], NoiseParams.uniform_sigma(sigma),
-                         filter_sigma=sigma if filtered else 0.0)
+                         filter_sigma=sigma if filtered else 0.0,
+                         safety=SafetyParams() if shielded else None)
     summary = {**result.metrics, 'wall_time_s': result.wall_time_s}
     row = trial_row(controller, model, sigma, n_drones, trial, seed, summary,
                     result.position[-1], scenario.goal)
@@ -140,7 +159,7 @@ def _run_inproc(task):
 
 def _run_ros(task, scenario_file, out_dir, goal):
     controller, model, sigma, n_drones, trial, seed, duration = task
-    kind, filtered = split_filter(controller)
+    kind, filtered, shielded = split_suffixes(controller)
     with tempfile.TemporaryDirectory(dir=out_dir, prefix='.trial.') as run_dir:
         command = [sys.executable, '-m', 'swarm_sim.swarm_up', '--quiet', '--compose',
                    '--scenario', str(scenario_file), '--drones', str(n_drones), '--controller',
@@ -148,6 +167,8 @@ def _run_ros(task, scenario_file, out_dir, goal):
                    '--output', run_dir]
         if filtered:
             command += ['--filter-sigma', repr(sigma)]
+        if shielded:
+            command += ['--shield']
         if duration:
             command += ['--duration', repr(duration)]
         result = subprocess.run(command, capture_output=True, text=True, timeout=1800)
@@ -237,10 +258,10 @@ def aggregate(rows, group_by):
 
 
 def _label(controller, model):
-    kind, filtered = split_filter(controller)
+    kind, filtered, shielded = split_suffixes(controller)
     label = 'boids' if kind == 'boids' and model == 'default' else \
         (model if kind == 'gnn' else f'boids:{model}')
-    return label + (FILTERED if filtered else '')
+    return label + suffixes(filtered, shielded)
 
 
 def _file_label(controller, model):
@@ -315,7 +336,8 @@ def build_parser():
                        default=[controller_spec(c) for c in ('gnn_clean', 'gnn_noise', 'boids')],
                        help='boids, boids:PRESET, gnn_NAME or gnn:PATH; a +kf suffix '
                             "(gnn_noise+kf) Kalman-filters the controller's observations, "
-                            "assuming the trial's sigma")
+                            "assuming the trial's sigma; +shield (gnn_noise+kf+shield) checks "
+                            'its commands with the safety shield')
     sweep.add_argument('--sigmas', nargs='+', type=float,
                        default=[round(0.1 * i, 1) for i in range(11)], help='test noise sigmas')
     sweep.add_argument('--drones', type=int, default=5, help='drones per episode')
@@ -354,7 +376,7 @@ def _validate(args):
     controllers = list(args.controllers) + ([args.scaled] if args.command == 'scale' else [])
     for controller, model in controllers:
         try:
-            policy_factory(split_filter(controller)[0])(model)
+            policy_factory(split_suffixes(controller)[0])(model)
         except Exception as error:  # noqa: BLE001 - each policy has its own error types
             raise ValueError(f'controller {controller} ({model}): {error}') from None
 

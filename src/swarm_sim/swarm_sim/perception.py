@@ -10,7 +10,8 @@ axis passes unfiltered: the controllers use x and y only.
 
 The filter assumes the noise it is told (``sigma``: a sensor's calibrated noise); at
 ``sigma = 0`` it is an exact pass-through. Tracks are kept per drone id, so a drone that drops
-out of the view and comes back starts a new track.
+out of the view and comes back starts a new track. After each call, :meth:`position_std` tells
+how uncertain each estimate still is (what :mod:`swarm_sim.safety` keeps as extra margin).
 """
 
 import numpy as np
@@ -42,9 +43,23 @@ class ObservationFilter:
     def reset(self):
         """Forget every track (a new episode)."""
         self._t = None
+        self._rows = (0, 0)           # (drones, obstacles) of the last call
         self._ids = None
         self._x = self._p = None      # others: (K, 2 axes, 2) [p, v], (K, 2, 2, 2)
         self._static = None           # goal + obstacles: ((S, 2) estimate, (S, 2) variance)
+
+    def position_std(self):
+        """Return the standard deviation [m] of the last estimates' horizontal positions.
+
+        ``(others (N,), obstacles (M,))``, in the order of the last call's rows; per row the
+        larger of the two axes' (they are filtered alike). All zero at ``sigma = 0`` (nothing
+        is uncertain that the filter knows of) and before the first call.
+        """
+        if self.sigma == 0.0 or self._p is None:
+            return np.zeros(self._rows[0]), np.zeros(self._rows[1])
+        others = np.sqrt(self._p[:, :, 0, 0].max(axis=1))
+        obstacles = np.sqrt(self._static[1][1:].max(axis=1))
+        return others, obstacles
 
     def __call__(self, t, ids, position, velocity, goal, obstacle_centres):
         """Return the filtered (position, velocity, goal, obstacle_centres) at time ``t`` [s].
@@ -56,6 +71,7 @@ class ObservationFilter:
         velocity = np.array(velocity, dtype=float)
         goal = np.array(goal, dtype=float)
         obstacles = np.array(obstacle_centres, dtype=float).reshape(-1, 3)
+        self._rows = (len(position), len(obstacles))
         if self.sigma == 0.0:
             return position, velocity, goal, obstacles
         ids = np.asarray(ids)

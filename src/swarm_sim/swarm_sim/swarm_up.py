@@ -71,6 +71,10 @@ def build_parser():
     parser.add_argument('--filter-sigma', type=float, default=0.0, metavar='SIGMA',
                         help='Kalman-filter what each controller perceives, assuming this noise '
                              'sigma (swarm_sim.perception; e.g. the --noise value); 0: no filter')
+    parser.add_argument('--shield', action='store_true',
+                        help="check every controller's command with the safety shield "
+                             '(swarm_sim.safety): keep a margin from the perceived drones and '
+                             'obstacles that grows with the uncertainty of --filter-sigma')
     parser.add_argument('--dropout', type=float, default=0.0,
                         help="probability that a relay does not refresh a drone's observation "
                              '(it keeps the last one, as a lossy radio would)')
@@ -160,6 +164,7 @@ def _summary_base(args, scenario, model, transport):
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
         'noise': asdict(_noise(args)), 'filter_sigma': args.filter_sigma,
+        'shield': bool(args.shield),
         'scenario': scenario.name,
     }
 
@@ -183,9 +188,11 @@ def _noise(args):
 def run_inproc(args, scenario, model, policy, reward):
     """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
     from swarm_sim.episode import run_episode
+    from swarm_sim.safety import SafetyParams
 
     result = run_episode(scenario, policy, _noise(args), reward=reward,
-                         filter_sigma=args.filter_sigma)
+                         filter_sigma=args.filter_sigma,
+                         safety=SafetyParams() if args.shield else None)
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
@@ -334,7 +341,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     import rclpy
 
     specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
-                       scenario.seed, args.filter_sigma)
+                       scenario.seed, args.filter_sigma, args.shield)
     rclpy.init(args=['swarm_up'])
     node = rclpy.create_node('swarm_up')
     executor = make_executor(args.executor)

@@ -89,3 +89,21 @@ def test_tracks_follow_the_ids_and_a_repeated_instant_changes_nothing():
 def test_bad_filter_settings_are_refused(sigma, accel):
     with pytest.raises(ValueError, match='must be a finite number'):
         ObservationFilter(sigma, accel)
+
+
+def test_position_std_shrinks_as_observations_accumulate_and_is_zero_unfiltered():
+    truth, seen = flight(steps=30, sigma=0.5)
+    filt = ObservationFilter(0.5)
+    stds = []
+    for k, obs in enumerate(seen):
+        filt(k * DT, [0, 1, 2], *obs)
+        others, obstacles = filt.position_std()
+        assert others.shape == (3,) and obstacles.shape == (1,)
+        stds.append((others.max(), obstacles[0]))
+    assert stds[0] == pytest.approx((0.5, 0.5))         # a new track: one observation's
+    assert stds[-1][0] < 0.8 * 0.5                       # moving drones: a steady state below
+    assert stds[-1][1] < 1.2 * 0.5 / np.sqrt(30)         # a static obstacle: the mean of 30
+    off = ObservationFilter(0.0)
+    off(0.0, [0, 1, 2], *seen[0])
+    np.testing.assert_array_equal(off.position_std()[0], np.zeros(3))
+    np.testing.assert_array_equal(off.position_std()[1], np.zeros(1))

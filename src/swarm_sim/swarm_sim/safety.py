@@ -1,0 +1,91 @@
+"""Safety shield: a last check of a controller's velocity command against what it perceives.
+
+Beyond the thesis. Under heavy perception noise a learned (or Boids) policy reacts to where it
+*believes* its neighbours are; with sigma 0.8 the filtered estimate is still about 0.3 m off
+(``swarm_sim.perception``), as far as the drones are apart in a settled swarm. The shield keeps
+a margin that grows with that uncertainty. For every other drone j at estimated distance d in
+direction n (unit vector from the drone to j), and every obstacle of radius R at centre distance
+d, the commanded horizontal velocity v must satisfy
+
+    v . n <= max(0, gain * (d - (distance + sigmas * std_j)))          (other drone)
+    v . n <= gain * (d - R - (obstacle_distance + sigmas * std_k))     (obstacle)
+
+so a drone may not close in on a neighbour inside the margin (it is never pushed away from one:
+the policy's own separation does that, and pushing on phantom neighbours spreads the swarm),
+and it backs off an obstacle it is too close to. The command is projected onto these half
+planes one after the other, at most ``SWEEPS`` times (alternating projections; the last sweep's
+residual is small for the few constraints that are active at once).
+
+A controller-side check, like a drone's runtime assurance: it needs nothing but the drone's own
+state and its (filtered) observations, so it runs on every drone with any policy.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+SWEEPS = 10   # projection sweeps over the constraints
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """Parameters of the shield; ``distance = 0`` turns it off."""
+
+    distance: float = 0.25           # [m] margin kept from other drones' estimated centres
+    sigmas: float = 1.5              # [-] position standard deviations added to the margins
+    gain: float = 2.0                # [1/s] closing speed allowed per metre outside a margin
+    obstacle_distance: float = 0.3   # [m] margin kept from obstacle surfaces
+
+    def __post_init__(self):
+        for name in ('distance', 'sigmas', 'obstacle_distance'):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f'safety {name} must be a finite number >= 0, got {value}')
+        if not np.isfinite(self.gain) or self.gain <= 0:
+            raise ValueError(f'safety gain must be a finite number > 0, got {self.gain}')
+
+    @property
+    def enabled(self):
+        """Whether the shield changes anything (``distance`` > 0)."""
+        return self.distance > 0.0
+
+
+def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_radii,
+           position_std, params):
+    """Return the horizontal command (2,) [m/s] that keeps ``params``' margins.
+
+    ``velocity`` (2,) the policy's command; ``own`` (4,) the drone's x, y, vx, vy (perfect);
+    ``ids`` (N,) and ``position`` (N, 3) the perceived swarm (the drone's own row is skipped);
+    ``obstacle_centres`` (M, 3), ``obstacle_radii`` (M,); ``position_std`` the
+    ``(others (N,), obstacles (M,))`` uncertainty of those positions
+    (:meth:`swarm_sim.perception.ObservationFilter.position_std`).
+    """
+    v = np.array(velocity, dtype=float)[:2]
+    if not params.enabled:
+        return v
+    here = np.asarray(own, dtype=float)[:2]
+    others_std, obstacle_std = position_std
+    others = np.asarray(ids) != drone_id
+    offsets = [np.asarray(position, dtype=float)[others, :2] - here,
+               np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[:, :2] - here]
+    distance = [np.linalg.norm(o, axis=1) for o in offsets]
+    margin_drones = params.distance + params.sigmas * np.asarray(others_std)[others]
+    margin_obstacles = (np.asarray(obstacle_radii, dtype=float) + params.obstacle_distance
+                        + params.sigmas * np.asarray(obstacle_std))
+    bound = np.concatenate([
+        np.maximum(0.0, params.gain * (distance[0] - margin_drones)),
+        params.gain * (distance[1] - margin_obstacles)])
+    offset, distance = np.concatenate(offsets), np.concatenate(distance)
+    keep = distance > 1e-9   # on top of each other: no direction to keep off
+    normal, bound = offset[keep] / distance[keep, None], bound[keep]
+    for _ in range(SWEEPS):
+        moved = False
+        for n, b in zip(normal, bound, strict=True):
+            excess = v @ n - b
+            if excess > 1e-12:
+                v -= excess * n
+                moved = True
+        if not moved:
+            break
+    return v

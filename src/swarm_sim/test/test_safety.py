@@ -1,0 +1,86 @@
+"""The safety shield (no ROS): no closing in inside the margin, the margin grows with doubt."""
+
+import numpy as np
+import pytest
+
+from swarm_sim.safety import SafetyParams, shield
+
+
+OWN = np.array([0.0, 0.0, 0.0, 0.0])   # x, y, vx, vy
+NO_OBSTACLES = (np.zeros((0, 3)), np.zeros(0))
+
+
+def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle_std=None,
+             params=None):
+    """Shield drone 0 at the origin against drones 1.. at ``others`` (K, 2)."""
+    others = np.asarray(others, dtype=float).reshape(-1, 2)
+    ids = np.arange(len(others) + 1)
+    position = np.zeros((len(ids), 3))
+    position[1:, :2] = others
+    std = np.zeros(len(ids)) if others_std is None else np.r_[0.0, others_std]
+    centres, radii = obstacles
+    obstacle_std = np.zeros(len(radii)) if obstacle_std is None else obstacle_std
+    return shield(np.asarray(velocity, dtype=float), 0, OWN, ids, position, centres, radii,
+                  (std, obstacle_std), SafetyParams() if params is None else params)
+
+
+def test_off_is_an_exact_pass_through():
+    v = np.array([0.7, -0.3])
+    out = shielded(v, [[0.1, 0.0]], params=SafetyParams(distance=0.0))
+    np.testing.assert_array_equal(out, v)
+
+
+def test_a_far_neighbour_changes_nothing():
+    v = np.array([1.0, 0.5])
+    np.testing.assert_array_equal(shielded(v, [[3.0, 0.0], [0.0, -2.0]]), v)
+
+
+def test_inside_the_margin_the_drone_does_not_close_in_but_may_slide_and_leave():
+    # A neighbour 0.2 m ahead on x, inside the 0.25 m margin: the approach is cut to zero,
+    # the sideways part of the command stays, and moving away is left as it is.
+    out = shielded([1.0, 0.4], [[0.2, 0.0]])
+    np.testing.assert_allclose(out, [0.0, 0.4], atol=1e-12)
+    np.testing.assert_array_equal(shielded([-0.5, 0.4], [[0.2, 0.0]]), [-0.5, 0.4])
+    # Never pushed away from a neighbour: a hovering drone stays hovering.
+    np.testing.assert_array_equal(shielded([0.0, 0.0], [[0.1, 0.0]]), [0.0, 0.0])
+
+
+def test_the_closing_speed_shrinks_with_the_distance_to_the_margin():
+    # 0.5 m away, 0.25 m outside the margin: at most gain * 0.25 = 0.5 m/s towards it.
+    out = shielded([2.0, 0.0], [[0.5, 0.0]])
+    np.testing.assert_allclose(out, [0.5, 0.0])
+    # The same neighbour known to within 0.2 m only: the margin is 0.25 + 1.5 * 0.2 = 0.55 m,
+    # so the drone is inside it and may not close in at all.
+    out = shielded([2.0, 0.0], [[0.5, 0.0]], others_std=[0.2])
+    np.testing.assert_allclose(out, [0.0, 0.0], atol=1e-12)
+
+
+def test_two_neighbours_ahead_stop_the_approach_to_both():
+    out = shielded([1.0, 0.0], [[0.2, 0.1], [0.2, -0.1]])
+    for other in ([0.2, 0.1], [0.2, -0.1]):
+        n = np.array(other) / np.linalg.norm(other)
+        assert out @ n <= 1e-9
+
+
+def test_a_drone_too_close_to_an_obstacle_backs_off():
+    # Obstacle of radius 0.5 centred 0.6 m ahead: 0.1 m from its surface, the margin is
+    # 0.3 m, so the drone must move away from it at gain * 0.2 = 0.4 m/s at least.
+    obstacles = (np.array([[0.6, 0.0, 0.5]]), np.array([0.5]))
+    out = shielded([0.0, 0.3], [], obstacles=obstacles)
+    np.testing.assert_allclose(out, [-0.4, 0.3])
+    # Its estimate 0.2 m uncertain: 0.3 m more margin, a faster retreat.
+    out = shielded([0.0, 0.3], [], obstacles=obstacles, obstacle_std=np.array([0.2]))
+    np.testing.assert_allclose(out, [-1.0, 0.3])
+
+
+def test_a_neighbour_on_top_of_the_drone_gives_no_direction_and_is_skipped():
+    np.testing.assert_array_equal(shielded([0.3, 0.0], [[0.0, 0.0]]), [0.3, 0.0])
+
+
+@pytest.mark.parametrize('changes, message', [
+    ({'distance': -0.1}, 'distance must be'), ({'sigmas': float('nan')}, 'sigmas must be'),
+    ({'gain': 0.0}, 'gain must be'), ({'obstacle_distance': float('inf')}, 'obstacle_distance'),
+])
+def test_bad_safety_settings_are_refused(changes, message):
+    with pytest.raises(ValueError, match=message):
+        SafetyParams(**changes)
