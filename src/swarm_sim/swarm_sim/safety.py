@@ -33,7 +33,7 @@ class SafetyParams:
     """Parameters of the shield; ``distance = 0`` turns it off."""
 
     distance: float = 0.25           # [m] margin kept from other drones' estimated centres
-    sigmas: float = 1.5              # [-] position standard deviations added to the margins
+    sigmas: float = 2.0              # [-] position standard deviations added to the margins
     gain: float = 2.0                # [1/s] closing speed allowed per metre outside a margin
     obstacle_distance: float = 0.3   # [m] margin kept from obstacle surfaces
 

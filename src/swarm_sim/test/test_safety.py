@@ -49,7 +49,7 @@ def test_the_closing_speed_shrinks_with_the_distance_to_the_margin():
     # 0.5 m away, 0.25 m outside the margin: at most gain * 0.25 = 0.5 m/s towards it.
     out = shielded([2.0, 0.0], [[0.5, 0.0]])
     np.testing.assert_allclose(out, [0.5, 0.0])
-    # The same neighbour known to within 0.2 m only: the margin is 0.25 + 1.5 * 0.2 = 0.55 m,
+    # The same neighbour known to within 0.2 m only: the margin is 0.25 + 2 * 0.2 = 0.65 m,
     # so the drone is inside it and may not close in at all.
     out = shielded([2.0, 0.0], [[0.5, 0.0]], others_std=[0.2])
     np.testing.assert_allclose(out, [0.0, 0.0], atol=1e-12)
@@ -68,9 +68,9 @@ def test_a_drone_too_close_to_an_obstacle_backs_off():
     obstacles = (np.array([[0.6, 0.0, 0.5]]), np.array([0.5]))
     out = shielded([0.0, 0.3], [], obstacles=obstacles)
     np.testing.assert_allclose(out, [-0.4, 0.3])
-    # Its estimate 0.2 m uncertain: 0.3 m more margin, a faster retreat.
+    # Its estimate 0.2 m uncertain: 0.4 m more margin, a faster retreat.
     out = shielded([0.0, 0.3], [], obstacles=obstacles, obstacle_std=np.array([0.2]))
-    np.testing.assert_allclose(out, [-1.0, 0.3])
+    np.testing.assert_allclose(out, [-1.2, 0.3])
 
 
 def test_a_neighbour_on_top_of_the_drone_gives_no_direction_and_is_skipped():
