@@ -1,7 +1,7 @@
 """Safety shield: a last check of a controller's velocity command against what it perceives.
 
 Beyond the thesis. Under heavy perception noise a learned (or Boids) policy reacts to where it
-*believes* its neighbours are; with sigma 0.8 the filtered estimate is still about 0.3 m off
+*believes* its neighbours are; with sigma 0.8 the filtered estimate is still about 0.35 m off
 (``swarm_sim.perception``), as far as the drones are apart in a settled swarm. The shield keeps
 a margin that grows with that uncertainty. For every other drone j at estimated distance d in
 direction n (unit vector from the drone to j), and every obstacle of radius R at centre distance
@@ -14,7 +14,10 @@ so a drone may not close in on a neighbour inside the margin (it is never pushed
 the policy's own separation does that, and pushing on phantom neighbours spreads the swarm),
 and it backs off an obstacle it is too close to. The command is projected onto these half
 planes one after the other, at most ``SWEEPS`` times (alternating projections; the last sweep's
-residual is small for the few constraints that are active at once).
+residual is small for the few constraints that are active at once). A command that lost speed
+that way is then scaled back to the policy's speed and projected again: the drone slides along
+the margin instead of stalling in front of it (measured at sigma 0.8, 80 trials: the swarm's
+final centroid 0.54 m from the goal instead of 0.82 m, as many trials with a contact).
 
 A controller-side check, like a drone's runtime assurance: it needs nothing but the drone's own
 state and its (filtered) observations, so it runs on every drone with any policy.
@@ -69,16 +72,27 @@ def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_ra
     others = np.asarray(ids) != drone_id
     offsets = [np.asarray(position, dtype=float)[others, :2] - here,
                np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[:, :2] - here]
-    distance = [np.linalg.norm(o, axis=1) for o in offsets]
+    to_drones, to_obstacles = (np.linalg.norm(o, axis=1) for o in offsets)
     margin_drones = params.distance + params.sigmas * np.asarray(others_std)[others]
     margin_obstacles = (np.asarray(obstacle_radii, dtype=float) + params.obstacle_distance
                         + params.sigmas * np.asarray(obstacle_std))
     bound = np.concatenate([
-        np.maximum(0.0, params.gain * (distance[0] - margin_drones)),
-        params.gain * (distance[1] - margin_obstacles)])
-    offset, distance = np.concatenate(offsets), np.concatenate(distance)
+        np.maximum(0.0, params.gain * (to_drones - margin_drones)),
+        params.gain * (to_obstacles - margin_obstacles)])
+    offset, distance = np.concatenate(offsets), np.concatenate([to_drones, to_obstacles])
     keep = distance > 1e-9   # on top of each other: no direction to keep off
     normal, bound = offset[keep] / distance[keep, None], bound[keep]
+    wanted = np.linalg.norm(v)
+    v = _project(v, normal, bound)
+    speed = np.linalg.norm(v)
+    if 1e-9 < speed < wanted:   # slide along the margins at the speed the policy asked for
+        v = _project(v * (wanted / speed), normal, bound)
+    return v
+
+
+def _project(v, normal, bound):
+    """Alternating projections of ``v`` onto the half planes ``v . normal[k] <= bound[k]``."""
+    v = v.copy()
     for _ in range(SWEEPS):
         moved = False
         for n, b in zip(normal, bound, strict=True):

@@ -35,18 +35,19 @@ def test_a_far_neighbour_changes_nothing():
     np.testing.assert_array_equal(shielded(v, [[3.0, 0.0], [0.0, -2.0]]), v)
 
 
-def test_inside_the_margin_the_drone_does_not_close_in_but_may_slide_and_leave():
-    # A neighbour 0.2 m ahead on x, inside the 0.25 m margin: the approach is cut to zero,
-    # the sideways part of the command stays, and moving away is left as it is.
+def test_inside_the_margin_the_drone_does_not_close_in_but_slides_or_leaves():
+    # A neighbour 0.2 m ahead on x, inside the 0.25 m margin: the approach is cut to zero and
+    # the drone slides sideways at the speed it was asked for; moving away is left as it is.
     out = shielded([1.0, 0.4], [[0.2, 0.0]])
-    np.testing.assert_allclose(out, [0.0, 0.4], atol=1e-12)
+    np.testing.assert_allclose(out, [0.0, np.hypot(1.0, 0.4)], atol=1e-12)
     np.testing.assert_array_equal(shielded([-0.5, 0.4], [[0.2, 0.0]]), [-0.5, 0.4])
     # Never pushed away from a neighbour: a hovering drone stays hovering.
     np.testing.assert_array_equal(shielded([0.0, 0.0], [[0.1, 0.0]]), [0.0, 0.0])
 
 
 def test_the_closing_speed_shrinks_with_the_distance_to_the_margin():
-    # 0.5 m away, 0.25 m outside the margin: at most gain * 0.25 = 0.5 m/s towards it.
+    # 0.5 m away, 0.25 m outside the margin: at most gain * 0.25 = 0.5 m/s towards it (a
+    # command straight at it has no sideways part to slide on).
     out = shielded([2.0, 0.0], [[0.5, 0.0]])
     np.testing.assert_allclose(out, [0.5, 0.0])
     # The same neighbour known to within 0.2 m only: the margin is 0.25 + 2 * 0.2 = 0.65 m,
@@ -71,6 +72,16 @@ def test_a_drone_too_close_to_an_obstacle_backs_off():
     # Its estimate 0.2 m uncertain: 0.4 m more margin, a faster retreat.
     out = shielded([0.0, 0.3], [], obstacles=obstacles, obstacle_std=np.array([0.2]))
     np.testing.assert_allclose(out, [-1.2, 0.3])
+
+
+def test_a_drone_boxed_in_by_two_neighbours_stops_rather_than_slides_into_one():
+    # Neighbours ahead-left and ahead-right, both inside the margin: sliding along one margin
+    # would close in on the other, so what is left after scaling back up is projected again
+    # (alternating projections leave a residual of micrometres per second here).
+    out = shielded([1.0, 0.0], [[0.1, 0.2], [0.1, -0.2]])
+    assert np.linalg.norm(out) < 1e-3
+    for other in ([0.1, 0.2], [0.1, -0.2]):
+        assert out @ (np.array(other) / np.linalg.norm(other)) <= 1e-3
 
 
 def test_a_neighbour_on_top_of_the_drone_gives_no_direction_and_is_skipped():
