@@ -52,6 +52,11 @@ class NodeSpec:
         return f'{self.namespace.rstrip("/")}/{self.name}'
 
     @property
+    def is_simulator(self):
+        """Whether this is the simulator, the node every other one waits for."""
+        return self.package == 'swarm_sim' and self.executable == 'sim_node'
+
+    @property
     def drone_id(self):
         """Drone id of a per-drone node, else None."""
         ns = self.namespace.strip('/')
@@ -213,7 +218,7 @@ class ProcessGraph:
         """
         self._commands = {spec: self.command(spec) for spec in self.specs}
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        first = [s for s in self.specs if s.executable == 'sim_node'] if heard_simulator else []
+        first = [s for s in self.specs if s.is_simulator] if heard_simulator else []
         for spec in first:
             self._spawn(spec, 'w')
         deadline = time.monotonic() + timeout_s

@@ -389,7 +389,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
                              f'{deaths[-1]["sim_time_s"]:.2f} s'
                              + ('' if spec.drone_id is None else
                                 f'; drone {spec.drone_id} is on its failsafe, the others fly on'))
-                if spec.executable == 'sim_node':
+                if spec.is_simulator:
                     failure = f'the simulator ({spec.label}) died; see its log in ' \
                               f'{Path(args.output) / "logs"}'
                 elif spec.drone_id is not None and \
