@@ -114,8 +114,9 @@ swarm_build() {
   command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 ||
     swarm_die "no C++ compiler found; install one (for example 'apt-get install g++') and rerun"
   local stamp="$SWARM_ROOT/install/.swarm-build" want
-  want=$(cd "$SWARM_ROOT" && find src colcon.meta -type f -printf '%p %T@ %s\n' | sort |
-    sha256sum | cut -d' ' -f1)
+  # Hidden files and caches (.hypothesis/, __pycache__/) that test runs write are not inputs.
+  want=$(cd "$SWARM_ROOT" && find src colcon.meta -type f -not -path '*/.*' \
+    -not -path '*/__pycache__/*' -printf '%p %T@ %s\n' | sort | sha256sum | cut -d' ' -f1)
   if [ "$(cat "$stamp" 2>/dev/null)" = "$want" ]; then
     return 0
   fi
@@ -161,5 +162,29 @@ swarm_claim_domain_id() {
     fi
     exec {SWARM_DOMAIN_FD}>&-
   done
-  swarm_die "no free ROS_DOMAIN_ID between 1 and 100 (other runs hold them all); retry later"
+  echo 'error: no free ROS_DOMAIN_ID between 1 and 100 (other runs hold them all); retry later' \
+    'or export one' >&2
+  return 1
+}
+
+# Picks the ROS_DOMAIN_ID of this checkout for an interactive shell (scripts/setup.bash): the
+# same in every shell of the checkout, so nodes started in several shells meet. It holds a shared
+# lock on the id, which swarm_claim_domain_id's exclusive one respects: ./scripts/test and
+# ./scripts/demo never run in a domain that a shell holds. Starts from a hash of the path and
+# moves on while a run holds the id.
+swarm_shell_domain_id() {
+  local id lock offset start
+  start=$(($(printf '%s' "$SWARM_ROOT" | cksum | cut -d' ' -f1) % 100))
+  for offset in $(seq 0 99); do
+    id=$(((start + offset) % 100 + 1))
+    lock="/tmp/swarm-stack-domain-$id.lock"
+    exec {SWARM_DOMAIN_FD}>>"$lock" || continue
+    if flock -n -s "$SWARM_DOMAIN_FD"; then
+      export ROS_DOMAIN_ID=$id
+      return 0
+    fi
+    exec {SWARM_DOMAIN_FD}>&-
+  done
+  echo 'error: no free ROS_DOMAIN_ID between 1 and 100; export one and source again' >&2
+  return 1
 }

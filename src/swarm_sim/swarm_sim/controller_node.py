@@ -131,7 +131,8 @@ class ControllerNode(Node):
         self.create_subscription(SwarmState, 'observed_states', self._on_states, state_qos)
         self.create_subscription(World, 'observed_world', self._on_world, state_qos)
         self.cmd_pub = self.create_publisher(TwistStamped, 'cmd_vel', qos.COMMAND)
-        self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)
+        self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75,
+                             clock_mode=cfg['clock'])
         self._wait_timer = None   # realtime: one shot per tick, reset when a tick is pending
         if not self.lockstep and cfg['observation_wait_s'] > 0:
             self._wait_timer = self.create_timer(cfg['observation_wait_s'], self._on_wait_timer,

@@ -33,8 +33,10 @@ class Health:
     """Rejection counters, input watch and ``/diagnostics`` of one node."""
 
     def __init__(self, node, watch_topic=None, silence_s=1.0, check_s=0.1,
-                 diagnostics_s=1.0, warn_every_s=2.0):
+                 diagnostics_s=1.0, warn_every_s=2.0, clock_mode=None):
         self.node = node
+        self.clock_mode = clock_mode  # 'lockstep' | 'realtime' | None (no check)
+        self.clock_mismatch = None    # the error, once a mismatch was found
         self.counters = Counter()
         self.watch_topic = watch_topic
         self.silence_s = float(silence_s)
@@ -84,7 +86,26 @@ class Health:
                 'stopped or is gone; holding the last command until it is back')
         if now - self._last_diagnostics >= self._diagnostics_s:
             self._last_diagnostics = now
+            if self.clock_mode is not None and self.watch_topic is not None:
+                self._check_clock_mode()
             self._publish(now)
+
+    def _check_clock_mode(self):
+        """Compare the watched topic's publishers with the node's clock mode, until one is seen."""
+        publishers = self.node.get_publishers_info_by_topic(self.watch_topic)
+        if not publishers:
+            return
+        mode = self.clock_mode
+        self.clock_mode = None   # checked: once is enough
+        theirs = clock_mode_of(p.qos_profile.reliability for p in publishers)
+        if theirs is None or theirs == mode:
+            return
+        self.clock_mismatch = (
+            f'{self.watch_topic} is published in clock mode {theirs} but this node runs '
+            f"clock:={mode}, so no state reaches it in step: start it with '-p clock:={theirs}' "
+            "(every node of a swarm needs the simulator's clock mode)")
+        self.counters['clock mode mismatch'] = 1
+        self.node.get_logger().error(self.clock_mismatch)
 
     def _publish(self, now):
         status = DiagnosticStatus(name=self.node.get_fully_qualified_name(),
@@ -96,6 +117,19 @@ class Health:
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.node.get_clock().now().to_msg()
         self._pub.publish(msg)
+
+
+def clock_mode_of(reliabilities):
+    """Return the clock mode that state publishers of these reliabilities use, or None if mixed.
+
+    The simulator and the relays publish state with ``qos.state_qos(mode)``: reliable in
+    lockstep, best effort in real time.
+    """
+    from rclpy.qos import ReliabilityPolicy
+
+    modes = {'lockstep' if r == ReliabilityPolicy.RELIABLE else 'realtime'
+             for r in reliabilities}
+    return modes.pop() if len(modes) == 1 else None
 
 
 def admit_odometry(msg, gate, health, topic='odom'):

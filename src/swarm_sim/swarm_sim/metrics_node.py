@@ -61,7 +61,8 @@ class MetricsNode(Node):
                                  raw=True)   # decoded with NumPy (conversions.py)
         self.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
         self._last_step = -1
-        self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
+        self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75,
+                             clock_mode=cfg['clock'])
 
     def _on_world(self, msg):
         try:

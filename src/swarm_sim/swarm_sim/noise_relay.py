@@ -94,7 +94,8 @@ class NoiseRelayNode(Node):
         # raw: every PID step's state arrives, only a tick's is decoded (conversions.py)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos,
                                  raw=True)
-        self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75)
+        self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75,
+                             clock_mode=cfg['clock'])
         self.add_on_set_parameters_callback(
             validating_callback(NOISE_PARAMS, self._apply_noise_changes))
 

@@ -104,7 +104,8 @@ class PidNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos, raw=True)
         self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
         self._cmd_topic = self.resolve_topic_name('cmd_vel')
-        self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75)
+        self.health = Health(self, watch_topic=self.resolve_topic_name('odom'), silence_s=0.75,
+                             clock_mode=cfg['clock'])
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
         steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -3,14 +3,27 @@
 Import the fixtures into a package's ``test/conftest.py``::
 
     from swarm_sim.testing import ros_context  # noqa: F401
+
+Loading it also loads the ``swarm`` Hypothesis profile: derandomised (the examples follow from
+each test's source, so a run repeats on any machine and a failure reproduces), no example
+database (nothing written next to the sources), no deadline (this machine's speed varies). Set
+``SWARM_HYPOTHESIS_PROFILE=explore`` for a random search that looks for new counterexamples.
 """
 
+import os
 import time
 
+from hypothesis import settings
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+
+
+settings.register_profile('swarm', max_examples=200, deadline=None, derandomize=True,
+                          database=None, print_blob=True)
+settings.register_profile('explore', parent=settings.get_profile('swarm'), derandomize=False)
+settings.load_profile(os.environ.get('SWARM_HYPOTHESIS_PROFILE', 'swarm'))
 
 
 @pytest.fixture

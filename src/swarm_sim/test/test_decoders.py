@@ -8,7 +8,7 @@ round-trip exactly.
 import math
 
 from geometry_msgs.msg import TwistStamped
-from hypothesis import given, settings
+from hypothesis import example, given
 from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -36,9 +36,6 @@ from swarm_sim.conversions import (
     WorldArrays,
 )
 
-
-settings.register_profile('swarm', max_examples=200, deadline=None)
-settings.load_profile('swarm')
 
 any_float = st.floats(allow_nan=True, allow_infinity=True, width=64)
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
@@ -270,6 +267,10 @@ PERIOD = 25_000_000   # [ns] one PID step at 40 Hz
 
 
 @given(st.integers(1, 200), st.integers(0, 199), st.integers(-10**12, 10**15))
+# Found by hypothesis (fe0bdee): a garbage stamp 1.125 s ahead, after 6 good ones of 45, is
+# taken as the newest; the old property (follow the good stream again after 1.1 s of it) was
+# false. Kept as an explicit example of the rewritten property.
+@example(n=45, where=6, garbage=1_125_000_001)
 def test_one_garbage_stamp_costs_at_most_a_second_of_good_ones(n, where, garbage):
     """A stream of in-order stamps with one garbage stamp anywhere in it."""
     gate = StampGate(max_jump_ns=1_000_000_000)
