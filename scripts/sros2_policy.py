@@ -86,6 +86,8 @@ def graph_access(n_drones, scenario_name='deployment'):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter_client import AsyncParameterClient
 
+    from swarm_msgs.msg import SwarmState
+    from swarm_sim import qos
     from swarm_sim.bringup import ComposedGraph, CONTROLLERS, plan_graph
     from swarm_sim.resources import reward_config_path, scenario_path
     from swarm_sim.reward import RewardParams
@@ -123,6 +125,9 @@ def graph_access(n_drones, scenario_name='deployment'):
         for node_access_ in list(access.values()):
             access[SWARM_UP].subscribe.update(node_access_.publish)
         inject = rclpy.create_node(INJECT[1], namespace=INJECT[0], context=context)
+        # inject --all first reads the drone ids off /swarm/states (inject._wait_for_drones).
+        inject.create_subscription(SwarmState, '/swarm/states', lambda _: None,
+                                   qos.SENSOR_STATE)
         relays = [key for key in order if key[1] == 'noise_relay']
         for ns, name in relays:   # what inject does for each target relay
             AsyncParameterClient(inject, f'{ns.rstrip("/")}/{name}')

@@ -532,6 +532,9 @@
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
           </topics>
+          <topics subscribe="ALLOW">
+            <topic>/swarm/states</topic>
+          </topics>
           <services reply="ALLOW">
             <service>~/describe_parameters</service>
             <service>~/get_parameter_types</service>

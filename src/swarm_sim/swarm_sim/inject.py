@@ -7,7 +7,14 @@ ROS install (ros2cli is not installable here)::
     ros2 run swarm_sim inject --drone 1 --position-sigma 0.5
     ros2 run swarm_sim inject --all --sigma 0.3 --dropout 0.1
 
-Exit status 0 when every relay accepted every change, 1 otherwise (each refusal is printed).
+``--all`` asks the simulator which drones fly (the ids of one ``/swarm/states`` message) and
+changes the relay of each, as each appears, waiting up to ``--timeout`` for the last one: a
+graph still being discovered gets the noise on every drone, not on the first relay seen. It
+prints a line per changed relay, then one like "changed 5 of 5 relays".
+
+Exit status 0 when every relay (of the drones asked for, or of every drone the simulator flies)
+accepted every change; 1 otherwise (each refusal or missing relay is printed, and with --all so
+is a simulator that was not heard); 2 for a bad command line.
 """
 
 import argparse
@@ -27,18 +34,23 @@ FIELDS = (
 
 def build_parser():
     """Return the command-line parser of inject."""
-    parser = argparse.ArgumentParser(prog='ros2 run swarm_sim inject', description=__doc__.split(
-        '\n\n')[0])
+    paragraphs = __doc__.split('\n\n')
+    parser = argparse.ArgumentParser(prog='ros2 run swarm_sim inject',
+                                     description=paragraphs[0].replace('``', ''),
+                                     epilog=' '.join(paragraphs[3:]).replace('``', ''))
     who = parser.add_mutually_exclusive_group(required=True)
     who.add_argument('--drone', type=int, action='append', metavar='I',
                      help='drone id (repeat for several)')
-    who.add_argument('--all', action='store_true', help='every relay found in the graph')
+    who.add_argument('--all', action='store_true',
+                     help='the relay of every drone the simulator flies (the ids of its '
+                          '/swarm/states)')
     parser.add_argument('--sigma', type=float, help='one sigma for positions, velocities, goal '
                                                     'and obstacles')
     for name, kind, text in FIELDS:
         parser.add_argument(f'--{name.replace("_", "-")}', type=kind, help=text)
     parser.add_argument('--timeout', type=float, default=10.0,
-                        help='wait this long for each relay [s]')
+                        help='wait this long for each relay to answer, and with --all for the '
+                             "simulator's states and every drone's relay to appear [s]")
     return parser
 
 
@@ -55,6 +67,99 @@ def changes_from(args):
     return changes
 
 
+def _domain():
+    import os
+
+    return os.environ.get('ROS_DOMAIN_ID', '0')
+
+
+def _wait_for_drones(node, deadline):
+    """Return the drone ids of the first ``/swarm/states`` heard before ``deadline``, or None.
+
+    Best effort, so that it matches the simulator in both clock modes (reliable in lockstep,
+    best effort in real time). The simulator publishes states once its episode started, and
+    after its end a heartbeat.
+    """
+    import time
+
+    import rclpy
+
+    from swarm_msgs.msg import SwarmState
+    from swarm_sim import qos
+
+    heard = []
+    subscription = node.create_subscription(
+        SwarmState, '/swarm/states', lambda msg: heard.append(list(msg.ids)), qos.SENSOR_STATE)
+    try:
+        while not heard and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    finally:
+        node.destroy_subscription(subscription)
+    return sorted({int(i) for i in heard[0]}) if heard else None
+
+
+def _relays_present(node):
+    return {f'{ns.rstrip("/")}/{name}' for name, ns in node.get_node_names_and_namespaces()
+            if name == 'noise_relay'}
+
+
+def _set(node, target, parameters, changes, timeout):
+    """Set ``parameters`` on the relay ``target``; print the outcome; return whether it took."""
+    import rclpy
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(node, target)
+    if not client.wait_for_services(timeout_sec=timeout):
+        print(f'error: {target} does not answer (is the swarm up, in this '
+              f'ROS_DOMAIN_ID={_domain()}?)', file=sys.stderr)
+        return False
+    future = client.set_parameters(parameters)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done():
+        print(f'error: {target} did not reply within {timeout:g} s', file=sys.stderr)
+        return False
+    refused = [r.reason for r in future.result().results if not r.successful]
+    if refused:
+        print(f'error: {target} refused: {"; ".join(refused)}', file=sys.stderr)
+        return False
+    print(f'{target}: ' + ', '.join(f'{k}={v}' for k, v in changes.items()))
+    return True
+
+
+def _inject_all(node, parameters, changes, timeout):
+    """Change the relay of every drone the simulator flies; return (changed, expected) counts."""
+    import time
+
+    import rclpy
+
+    deadline = time.monotonic() + timeout
+    ids = _wait_for_drones(node, deadline)
+    if ids is None:
+        if node.count_publishers('/swarm/states'):
+            print(f'error: the simulator published no /swarm/states within {timeout:g} s (in '
+                  "lockstep it waits for every drone's nodes before its first state): rerun "
+                  'once the swarm flies, or give a longer --timeout', file=sys.stderr)
+        else:
+            print(f'error: no simulator found within {timeout:g} s: nothing publishes '
+                  f'/swarm/states (is the swarm up, in this ROS_DOMAIN_ID={_domain()}?)',
+                  file=sys.stderr)
+        return None
+    expected = [f'/drone{i}/noise_relay' for i in ids]
+    done, changed = set(), 0
+    while True:
+        for target in sorted((_relays_present(node) & set(expected)) - done, key=expected.index):
+            done.add(target)
+            changed += _set(node, target, parameters, changes, timeout)
+        if len(done) == len(expected) or time.monotonic() >= deadline:
+            break
+        rclpy.spin_once(node, timeout_sec=0.1)
+    missing = [target for target in expected if target not in done]
+    if missing:
+        print(f"error: {len(missing)} of the {len(expected)} drones' relays did not appear "
+              f'within {timeout:g} s, not changed: {", ".join(missing)}', file=sys.stderr)
+    return changed, len(expected)
+
+
 def main(argv=None):
     """Entry point; returns the exit status."""
     args = build_parser().parse_args(argv)
@@ -66,52 +171,26 @@ def main(argv=None):
 
     import rclpy
     from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
 
     rclpy.init(args=['inject'])
     node = rclpy.create_node('swarm_inject')
-    status = 0
+    parameters = [Parameter(k, value=v) for k, v in changes.items()]
     try:
         if args.all:
-            import time
-
-            deadline = time.monotonic() + min(args.timeout, 3.0)
-            targets = []
-            while time.monotonic() < deadline and not targets:
-                rclpy.spin_once(node, timeout_sec=0.1)
-                targets = sorted(f'{ns.rstrip("/")}/{name}'
-                                 for name, ns in node.get_node_names_and_namespaces()
-                                 if name == 'noise_relay')
-            if not targets:
-                print('error: no noise_relay node found in the graph (is the swarm up, in this '
-                      'ROS_DOMAIN_ID?)', file=sys.stderr)
+            counts = _inject_all(node, parameters, changes, args.timeout)
+            if counts is None:
                 return 1
+            changed, expected = counts
         else:
-            targets = [f'/drone{i}/noise_relay' for i in args.drone]
-        parameters = [Parameter(k, value=v) for k, v in changes.items()]
-        for target in targets:
-            client = AsyncParameterClient(node, target)
-            if not client.wait_for_services(timeout_sec=args.timeout):
-                print(f'error: {target} does not answer (is the swarm up, in this '
-                      'ROS_DOMAIN_ID?)', file=sys.stderr)
-                status = 1
-                continue
-            future = client.set_parameters(parameters)
-            rclpy.spin_until_future_complete(node, future, timeout_sec=args.timeout)
-            if not future.done():
-                print(f'error: {target} did not reply within {args.timeout:g} s', file=sys.stderr)
-                status = 1
-                continue
-            refused = [r.reason for r in future.result().results if not r.successful]
-            if refused:
-                print(f'error: {target} refused: {"; ".join(refused)}', file=sys.stderr)
-                status = 1
-            else:
-                print(f'{target}: ' + ', '.join(f'{k}={v}' for k, v in changes.items()))
+            targets = [f'/drone{i}/noise_relay' for i in dict.fromkeys(args.drone)]
+            changed = sum(_set(node, target, parameters, changes, args.timeout)
+                          for target in targets)
+            expected = len(targets)
+        print(f'changed {changed} of {expected} relay{"s" if expected != 1 else ""}')
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return status
+    return 0 if changed == expected else 1
 
 
 if __name__ == '__main__':

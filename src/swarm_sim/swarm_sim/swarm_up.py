@@ -131,6 +131,13 @@ def _check_args(args):
         raise UsageError(f'--seed {args.seed}: give a seed >= 0')
     if args.record and args.transport == 'inproc':
         raise UsageError('--record needs --transport ros (there are no topics in-process)')
+    if args.record:   # before anything starts or is written: the run folder included
+        from swarm_sim.recorder import check_schemas, SchemaError
+
+        try:
+            check_schemas()
+        except SchemaError as error:
+            raise UsageError(f'--record: {error}') from None
     try:
         path = scenario_path(args.scenario)
         overrides = {}
