@@ -85,6 +85,29 @@ def markdown(results):
             lines.append(f'| {case["trajectories"]} x {case["steps"]} x {case["boids"]} boids '
                          f'| {_fmt(case["wall_s"], "", 2)} | {case["peak_rss_mb"]["max"]:.0f} |')
         lines.append('')
+    faults = results.get('faults')
+    if faults:
+        lines += [f'| faults (tests/fault_flights.py), {faults["repeats"]} flights each, '
+                  f'{faults["hog"]} busy processes | contact-free flights | drones at goal | '
+                  'others farthest from goal [m] | real-time factor | late inputs per drone '
+                  '(max) |', '|---|---|---|---|---|---|']
+        for name, fault in faults['faults'].items():
+            s = fault['summary']
+            lines.append(f'| {name} | {s["contact_free"]} of {s["flights"]} | '
+                         f'{_fmt(s["drones_at_goal"], "", 0)} | '
+                         f'{_fmt(s["others_farthest_from_goal_m"], "", 2)} | '
+                         f'{_fmt(s["real_time_factor"], "", 2)} | '
+                         f'{s["late_inputs_per_drone"]["max"]} |')
+        notice = faults['faults'].get('simulator', {}).get('summary', {}).get('notice_s')
+        if notice:
+            lines.append(f'\nA dead simulator noticed by every node after {_fmt(notice, " s", 2)}'
+                         f' (p99 {notice["p99"]:.2f} s over {notice["n"]} nodes x flights).')
+        flood = faults['faults'].get('flood', {}).get('summary', {})
+        if flood.get('flooded_late_over_bound'):
+            ratio = flood['flooded_late_over_bound']
+            lines.append(f'\nFlooded PID: late inputs / the test\'s bound {_fmt(ratio, "", 2)} '
+                         '(1 fails the test).')
+        lines.append('')
     return '\n'.join(lines)
 
 
@@ -98,7 +121,8 @@ def main(argv=None):
     results = {
         'machine': {'cpu': _cpu_model(), 'cpus': os.cpu_count(),
                     'python': platform.python_version(), 'date': date.strip()},
-        **{name: _load(args.folder, name) for name in ('physics', 'boids', 'gnn', 'graph')},
+        **{name: _load(args.folder, name)
+           for name in ('physics', 'boids', 'gnn', 'graph', 'faults')},
     }
     args.json.write_text(json.dumps(results, indent=2) + '\n')
     args.markdown.write_text(markdown(results) + '\n')

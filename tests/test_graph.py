@@ -13,6 +13,7 @@ import subprocess
 import threading
 import time
 
+from fault_flights import pgrep  # tests/fault_flights.py
 import numpy as np
 import pytest
 from sim_clock import SimClock  # tests/sim_clock.py
@@ -107,10 +108,10 @@ def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
             # Found first, killed with one system call: pkill's scan of /proc took up to 2 s
             # of lockstep sim time on a loaded machine.
             assert clock.wait_for(0.2), 'the simulator never started flying'
-            found = subprocess.run(['pgrep', '-f', victim], capture_output=True, text=True)
-            assert found.stdout.split(), 'the controller of drone 4 was never found to kill'
+            found = pgrep(victim)   # of this run's ROS_DOMAIN_ID only
+            assert found, 'the controller of drone 4 was never found to kill'
             assert clock.wait_for(3.0), 'the simulator never reached 3 s'
-            os.kill(int(found.stdout.split()[0]), signal.SIGKILL)
+            os.kill(found[0], signal.SIGKILL)
             killed_by = clock.now
             stdout, stderr = process.communicate(timeout=600)
         finally:
