@@ -242,3 +242,31 @@ def test_process_graph_starts_the_drones_once_the_simulator_is_heard(tmp_path):
     finally:
         graph.stop()
     assert all(p.poll() is not None for p in graph.processes.values())
+
+
+def test_ctrl_c_stops_the_swarm_and_keeps_a_complete_run_folder(tmp_path):
+    """SIGINT, as Ctrl-C sends it, mid-flight: one error line, exit 1, the run folder kept."""
+    out = tmp_path / 'run'
+    command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
+               str(out), '--compose', '--record', '--clock', 'realtime', '--controller', 'boids']
+    with SimClock() as clock:
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   text=True)
+        try:
+            assert clock.wait_for(2.0), 'the simulator never reached 2 s'
+            process.send_signal(signal.SIGINT)
+            _, stderr = process.communicate(timeout=120)
+        finally:
+            if process.poll() is None:
+                process.kill()
+    assert process.returncode == 1, stderr
+    assert 'Traceback' not in stderr and 'error: interrupted (Ctrl-C)' in stderr, stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert not summary['completed'] and 2.0 <= summary['sim_time_s'] < 12.0
+    assert np.load(out / 'states.npz')['position'].shape[0] == \
+        round(summary['sim_time_s'] * 40) + 1
+    from mcap.reader import make_reader
+
+    with open(out / 'recording.mcap', 'rb') as stream:   # complete: it has its summary
+        assert make_reader(stream).get_summary().statistics.message_count > 100
+    assert not list(out.glob('.*.part'))

@@ -346,6 +346,7 @@ def _drain(executor, taken, budget_s=1.0):
 def run_ros(args, scenario_file, scenario, model, reward):
     """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
     import rclpy
+    from rclpy.executors import ExternalShutdownException
 
     specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
                        scenario.seed, args.filter_sigma, args.shield)
@@ -418,7 +419,9 @@ def run_ros(args, scenario_file, scenario, model, reward):
                 failure = f'the episode did not end within --timeout {args.timeout:g} s'
                 break
             progress.update(supervisor)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
+        # rclpy's own SIGINT/SIGTERM handler shuts the context down: spin_once then raises
+        # ExternalShutdownException, not KeyboardInterrupt.
         failure = 'interrupted (Ctrl-C)'
     finally:
         ended = time.monotonic()
