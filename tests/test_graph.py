@@ -72,15 +72,13 @@ def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, co
     result, inproc, inproc_states = swarm_up(tmp_path, '--controller', controller,
                                              '--transport', 'inproc')
     assert result.returncode == 0, result.stderr
-    # Composed lockstep and the in-process runner are bit-identical: same cores, same order of
-    # operations. One process per node matched them too in every run but one (of about ten,
-    # under heavy load): a 1e-6 m difference after the first controller tick, growing to a few
-    # millimetres; the cause is not found yet, so processes are held to a tolerance.
+    # Lockstep is bit-identical however it runs: same cores, same order of operations, every
+    # input keyed on its stamp. (One process per node once drifted in about one run in ten
+    # under load: a late copy of a controller's tick-0 setpoint reset a PID mid-flight.)
     np.testing.assert_array_equal(composed_states['position'], inproc_states['position'])
     assert composed['episode_reward'] == inproc['episode_reward']
-    np.testing.assert_allclose(process_states['position'], composed_states['position'],
-                               atol=0.05)
-    assert processes['episode_reward'] == pytest.approx(composed['episode_reward'], rel=0.05)
+    np.testing.assert_array_equal(process_states['position'], composed_states['position'])
+    assert processes['episode_reward'] == composed['episode_reward']
 
 
 def test_run_folder_has_the_documented_summary_keys(flights):

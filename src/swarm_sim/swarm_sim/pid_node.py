@@ -134,8 +134,14 @@ class PidNode(Node):
         if t > newest + self.tick_ns:
             return self.health.reject('cmd_vel', f'stamped {t * 1e-9:.3f} s, ahead of the '
                                                  f'newest odom ({newest * 1e-9:.3f} s)')
-        if t == 0 and self._last is not None and self._last[0] > 0:
-            self._new_episode(t)   # a command of a new episode, ahead of its odom
+        # Stamp 0 while a later tick's setpoint is in use: a new episode's first command,
+        # ahead of its odom. While tick 0's setpoint is still in use it is a copy of that one
+        # (the controller re-sends it for each re-sent state 0 of the start-up handshake, and a
+        # copy can land after the PID answered later steps; taken for a new episode it would
+        # reset the PID mid-flight): the controller sends every copy before its next tick's
+        # setpoint, and cmd_vel arrives in order.
+        if t == 0 and self.guard.setpoint is not None and self.guard.setpoint[0] > 0:
+            self._new_episode(t)
         elif self.guard.setpoint is not None and t < self.guard.setpoint[0]:
             return self.health.reject('cmd_vel', f'stamped {t * 1e-9:.3f} s, older than the '
                                                  'setpoint in use')

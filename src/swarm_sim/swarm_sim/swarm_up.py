@@ -37,8 +37,10 @@ from swarm_sim.scenario import load_scenario, MAX_DRONES
 from swarm_sim.world import world_arrays
 
 
-#: Wall seconds between the simulator's death and stopping the other nodes.
-SIM_DEATH_GRACE_S = 1.5
+#: After the simulator's death, the other nodes are stopped once each reported the silence on
+#: /diagnostics (WARN: a node notices 0.75 s of silence, reports within its next 1 s period),
+#: or after this many wall seconds at most (a starved or dead node never reports).
+SIM_DEATH_GRACE_S = 6.0
 
 
 class UsageError(Exception):
@@ -343,6 +345,17 @@ def _drain(executor, taken, budget_s=1.0):
             return
 
 
+def _wait_until_silence_reported(executor, supervisor, labels, grace_s=SIM_DEATH_GRACE_S):
+    """Spin until every node of ``labels`` reports WARN on /diagnostics, or ``grace_s`` passed."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    warn = ord(DiagnosticStatus.WARN)
+    deadline = time.monotonic() + grace_s
+    while time.monotonic() < deadline and any(
+            supervisor.diagnostics.get(label, {}).get('level') != warn for label in labels):
+        executor.spin_once(timeout_sec=0.05)
+
+
 def run_ros(args, scenario_file, scenario, model, reward):
     """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
     import rclpy
@@ -409,11 +422,12 @@ def run_ros(args, scenario_file, scenario, model, reward):
                                  f'{graph.restarts[spec]} of at most {args.respawn})',
                                  always=True)
             if failure:
-                # Let the nodes notice the silence themselves (they report it within a
-                # second), as they would on drones with no supervisor; then stop them.
-                grace = time.monotonic() + SIM_DEATH_GRACE_S
-                while time.monotonic() < grace:
-                    executor.spin_once(timeout_sec=0.05)
+                # Let the nodes notice the silence themselves, as they would on drones with no
+                # supervisor; then stop them.
+                dead = {d['node'] for d in deaths}
+                _wait_until_silence_reported(
+                    executor, supervisor,
+                    [s.label for s in specs if not s.is_simulator and s.label not in dead])
                 break
             if now - started > args.timeout:
                 failure = f'the episode did not end within --timeout {args.timeout:g} s'

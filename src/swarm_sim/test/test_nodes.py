@@ -347,3 +347,70 @@ def test_realtime_relay_passes_on_a_re_sent_state(ros_context, executor):
     for node in (relay, probe):
         executor.remove_node(node)
         node.destroy_node()
+
+
+def test_lockstep_pid_takes_a_late_copy_of_tick_0s_setpoint_for_a_copy(ros_context, executor):
+    """A copy of tick 0's cmd_vel after later steps is no new episode: the PID is not reset.
+
+    The controller re-sends its tick-0 setpoint for each re-sent state 0 of the start-up
+    handshake; one process per node, a copy can arrive after the PID answered step 1.
+    """
+    from nav_msgs.msg import Odometry
+
+    from swarm_msgs.msg import MotorCommand
+
+    pids = [PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
+        Parameter('altitude', value=0.5)]) for i in range(2)]
+    probe = rclpy.create_node('copy_probe', context=ros_context)
+    odom_pubs = [probe.create_publisher(Odometry, f'/drone{i}/odom', qos.LOCKSTEP_STATE)
+                 for i in range(2)]
+    cmd_pubs = [probe.create_publisher(TwistStamped, f'/drone{i}/cmd_vel', qos.COMMAND)
+                for i in range(2)]
+    answers = [{}, {}]
+    for i in range(2):
+        probe.create_subscription(MotorCommand, f'/drone{i}/motor_rpm',
+                                  lambda m, i=i: answers[i].setdefault(m.step, list(m.rpm)),
+                                  qos.COMMAND)
+    for node in (*pids, probe):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: all(
+        pid.count_publishers(pid.resolve_topic_name('odom')) > 0
+        and pid.count_publishers(pid.resolve_topic_name('cmd_vel')) > 0
+        and probe.count_publishers(f'/drone{i}/motor_rpm') > 0 for i, pid in enumerate(pids)))
+
+    def stamp(msg, step):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(step * 25_000_000,
+                                                                1_000_000_000)
+        return msg
+
+    def odom(step):
+        msg = stamp(Odometry(), step)
+        msg.pose.pose.position.z = 0.5 + 1e-5 * step * step   # climbing a little: the
+        msg.twist.twist.linear.z = 1e-3 * step                # integrators have state
+        msg.pose.pose.orientation.w = 1.0
+        for pub in odom_pubs:
+            pub.publish(msg)
+
+    def cmd(i, step):
+        msg = stamp(TwistStamped(), step)
+        msg.twist.linear.x, msg.twist.linear.y = 0.3, 0.2
+        cmd_pubs[i].publish(msg)
+
+    def answered(step):
+        return spin_until(executor, lambda: all(step in a for a in answers), timeout_s=5.0)
+
+    odom(0)
+    for i in range(2):
+        cmd(i, 0)
+    assert answered(0)
+    odom(1)
+    assert answered(1)
+    cmd(0, 0)                        # drone 0's PID gets a late copy of tick 0's setpoint
+    spin_until(executor, lambda: False, timeout_s=0.3)
+    for step in range(2, 6):
+        odom(step)
+        assert answered(step)
+    assert answers[0] == answers[1]  # bit for bit: the copy changed nothing
+    for node in (*pids, probe):
+        executor.remove_node(node)
+        node.destroy_node()

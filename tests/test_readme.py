@@ -1,0 +1,255 @@
+"""The README's shell blocks, run as a user types them: each in a fresh shell set up by the
+README's own line (``source scripts/setup.bash``), from the checkout's root.
+
+Commands keep their flags; a few get shorter runs through flags they already have (a 2 s
+episode, one trial, 16 demonstrations; see ``SHORTER``), and their outputs go to a temporary
+folder instead of ``results/``, ``data/`` and ``models/``. A block is, by the HTML comment
+before it:
+
+- (none): one command a line (``\\`` continues it), one after the other, each in a new shell;
+- ``<!-- readme-test: one script -->``: the whole block in one shell (background jobs, ``wait``);
+- ``<!-- readme-test: nodes that fly together -->``: long-running nodes, one shell each, all at
+  once; the drone they make must take off and fly towards the goal;
+- ``<!-- readme-test: nodes -->``: long-running nodes, each started alone; each must come up and
+  stay up, without an error line, until stopped.
+
+The commands that cannot run here are in ``EXCLUDED``, with the reason.
+"""
+
+import os
+from pathlib import Path
+import re
+import shlex
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+
+ROOT = Path(__file__).resolve().parents[1]
+SETUP_LINE = 'source scripts/setup.bash'
+BLOCK = re.compile(r'(?:<!-- readme-test: (?P<kind>[a-z ]+) -->\n)?```bash\n(?P<body>.*?)```',
+                   re.S)
+
+#: Commands not run, with the reason (matched against the start of the command).
+EXCLUDED = {
+    './scripts/test': 'it is the command that runs this test',
+    "ros2 run swarm_sim swarm_up --prefix '/drone[01]/*=ip netns exec host1'":
+        'needs a network namespace called host1 (tests/test_netns.py makes its own)',
+}
+
+#: (pattern, extra arguments): a command matching the pattern runs shorter with these appended
+#: (argparse takes the last value of an option given twice).
+SHORTER = [
+    (r'^\./scripts/demo\b', ['--duration', '2']),
+    (r'^ros2 run swarm_sim swarm_up\b.*--duration 60\b', ['--duration', '8']),
+    (r'^ros2 run swarm_sim swarm_up\b', ['--duration', '2']),
+    (r'^ros2 run swarm_sim experiment noise-sweep\b',
+     ['--sigmas', '0.5', '--trials', '1', '--duration', '2']),
+    (r'^ros2 run swarm_sim experiment scale\b',
+     ['--trials', '1', '--drones', '5', '--scaled-drones', '5', '--duration', '2']),
+    (r'^ros2 run boids_expert generate\b', ['--trajectories', '16']),
+    (r'^ros2 run swarm_gnn_controller train_rl\b',
+     ['--episodes', '2', '--pretrain-episodes', '2', '--n-envs', '2', '--eval-episodes', '1']),
+    (r'^ros2 run swarm_gnn_controller train\b', ['--curriculum', '1:1']),
+]
+OUTPUT_FOLDERS = ('results/', 'data/', 'models/')
+
+
+def readme_blocks(path=ROOT / 'README.md'):
+    """Return [(kind, [command, ...])] of the bash blocks of a Markdown file, in order."""
+    blocks = []
+    for match in BLOCK.finditer(Path(path).read_text()):
+        text = match.group('body').replace('\\\n', ' ')
+        commands = []
+        for line in text.splitlines():
+            tokens = shlex.split(line, comments=True)
+            if tokens:
+                commands.append(shlex.join(tokens))
+        blocks.append((match.group('kind') or 'commands', commands))
+    return blocks
+
+
+def excluded(command):
+    return next((why for start, why in EXCLUDED.items() if command.startswith(start)), None)
+
+
+def prepared(command, scratch):
+    """Return ``command`` with its outputs in ``scratch`` and its shorter-run flags."""
+    tokens = shlex.split(command)
+    tokens = [str(scratch / t) if t.startswith(OUTPUT_FOLDERS) else t for t in tokens]
+    if tokens and tokens[-1] == '&':
+        tokens.pop()
+        return prepared(shlex.join(tokens), scratch) + ' &'
+    for pattern, extra in SHORTER:
+        if re.search(pattern, command):
+            tokens += extra
+            break
+    return shlex.join(tokens)
+
+
+def fresh_shell_env():
+    """The environment of a new login shell: none of the workspace's variables.
+
+    ROS_DOMAIN_ID stays (this run's isolation from other runs on the machine, which setup.bash
+    keeps when set).
+    """
+    venv = str(ROOT / '.venv')
+    path = [p for p in os.environ['PATH'].split(':') if p and not p.startswith(venv)]
+    env = {k: os.environ[k] for k in ('HOME', 'LANG', 'TERM', 'USER', 'ROS_DOMAIN_ID')
+           if k in os.environ}
+    env['PATH'] = ':'.join(path)
+    return env
+
+
+def run_in_fresh_shell(script, timeout=600, **popen):
+    """Start ``script`` in bash after the README's setup line, at the checkout's root."""
+    return subprocess.Popen(['bash', '-c', f'{SETUP_LINE} && {script}'], cwd=ROOT,
+                            env=fresh_shell_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            **popen)
+
+
+def stop(process, timeout=20):
+    """SIGINT the shell's whole process group (as Ctrl-C would), then kill what is left."""
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGINT)
+        try:
+            return process.communicate(timeout=timeout)[0]
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+    return process.communicate()[0]
+
+
+class OdomProbe:
+    """Follow one drone's odometry (best effort: real-time state) from this process."""
+
+    def __init__(self, topic):
+        from nav_msgs.msg import Odometry
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from swarm_sim import qos
+
+        self.positions = []
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context)
+        self._node = rclpy.create_node('readme_probe', context=self._context)
+        self._node.create_subscription(Odometry, topic, self._on_odom, qos.SENSOR_STATE)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+
+    def _on_odom(self, msg):
+        p = msg.pose.pose.position
+        self.positions.append((p.x, p.y, p.z))
+
+    def spin_until(self, condition, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and not condition():
+            self._executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def close(self):
+        import rclpy
+
+        self._executor.shutdown()
+        self._node.destroy_node()
+        rclpy.try_shutdown(context=self._context)
+
+
+BLOCKS = readme_blocks()
+_RAN = set()   # commands run by an earlier block (./scripts/demo is in two)
+CASES = [pytest.param(kind, commands, id=f'block{index}-{kind.replace(" ", "-")}')
+         for index, (kind, commands) in enumerate(BLOCKS)]
+
+
+def test_the_readme_has_its_setup_line_and_blocks():
+    assert BLOCKS and SETUP_LINE in BLOCKS[1][1], BLOCKS[:2]
+    kinds = {kind for kind, _ in BLOCKS}
+    assert kinds <= {'commands', 'one script', 'nodes that fly together', 'nodes'}, kinds
+
+
+@pytest.mark.parametrize('kind, commands', CASES)
+def test_readme_block_runs_as_written(kind, commands, tmp_path):
+    commands = [c for c in commands if c != SETUP_LINE]
+    skipped = [c for c in commands if excluded(c)]
+    commands = [c for c in commands if not excluded(c)]
+    for command in skipped:
+        print(f'excluded: {command}: {excluded(command)}')
+    if not commands:
+        pytest.skip(f'nothing to run here: {skipped}')
+    if kind == 'commands':
+        for command in commands:
+            if command in _RAN:
+                print(f'ran above: {command}')
+                continue
+            _RAN.add(command)
+            process = run_in_fresh_shell(prepared(command, tmp_path))
+            output = process.communicate(timeout=900)[0]
+            assert process.returncode == 0, f'{command}\n{output[-4000:]}'
+    elif kind == 'one script':
+        script = '\n'.join(prepared(c, tmp_path) for c in commands)
+        process = run_in_fresh_shell(f'set -e\n{script}')
+        output = process.communicate(timeout=900)[0]
+        assert process.returncode == 0, f'{script}\n{output[-4000:]}'
+    elif kind == 'nodes that fly together':
+        fly_together(commands)
+    else:
+        for command in commands:
+            comes_up_and_stays_up(command)
+
+
+def fly_together(commands):
+    """Start every node at once; the drone must take off and fly towards the goal."""
+    topic = next(f'{ns}/odom' for c in commands for ns in re.findall(r'__ns:=(\S+)', c))
+    probe = OdomProbe(topic)
+    processes = [run_in_fresh_shell(c) for c in commands]
+    try:
+        def flown():
+            if not probe.positions:
+                return False
+            start, now = np.array(probe.positions[0]), np.array(probe.positions[-1])
+            goal = np.array([3.0, 3.0])
+            return now[2] > 0.3 and (np.linalg.norm(start[:2] - goal)
+                                     - np.linalg.norm(now[:2] - goal)) > 1.0
+
+        flew = probe.spin_until(flown, timeout_s=120)
+        died = [(c, p.returncode) for c, p in zip(commands, processes, strict=True)
+                if p.poll() is not None]
+    finally:
+        outputs = [stop(p) for p in processes]
+        probe.close()
+    logs = '\n'.join(f'$ {c}\n{o[-1500:]}' for c, o in zip(commands, outputs, strict=True))
+    assert not died, f'{died}\n{logs}'
+    assert flew, f'the drone did not fly ({len(probe.positions)} odometry messages, last '\
+                 f'{probe.positions[-1:]})\n{logs}'
+    errors = [line for line in logs.splitlines() if '[ERROR]' in line or 'Traceback' in line]
+    assert not errors, logs
+
+
+def comes_up_and_stays_up(command, seconds=15):
+    """Start a node alone: it must still run after ``seconds`` and log no error."""
+    process = run_in_fresh_shell(command)
+    try:
+        time.sleep(seconds)
+        alive = process.poll() is None
+    finally:
+        output = stop(process)
+    assert alive, f'{command} exited with {process.returncode}\n{output[-3000:]}'
+    errors = [line for line in output.splitlines() if '[ERROR]' in line or 'Traceback' in line]
+    assert not errors, f'{command}\n{output[-3000:]}'
+
+
+if __name__ == '__main__':   # list what would run: python tests/test_readme.py
+    for kind, commands in BLOCKS:
+        print(f'[{kind}]')
+        for command in commands:
+            if command == SETUP_LINE:
+                continue
+            why = excluded(command)
+            print(f'  {"-" if why else "+"} {prepared(command, Path("/tmp/x"))}'
+                  + (f'   # excluded: {why}' if why else ''))
+    sys.exit(0)
