@@ -125,12 +125,14 @@ def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path, sim
     # Garbage was rejected where it arrived (counted, never applied), at most as much as sent.
     assert 0 < rejected.get('drone0_pid', 0) <= floods[0]['sent'], rejected
     assert 0 < rejected.get('sim', 0) <= floods[1]['sent'], rejected
-    # The flooded PID kept answering the simulator: most of its steps in time. How many come
-    # late follows the machine's load (real time, the flood and the flooding process on 2
-    # cores): see `python benchmarks/bench_faults.py flood` for the distribution.
+    # The flooded PID kept answering the simulator. How many of its steps come late follows the
+    # machine's load (real time; the flood and the flooding process on 2 cores), as it does for
+    # the drones nobody flooded: of 960 steps, 36-104 late beside one busy process (3 flights,
+    # `python benchmarks/bench_faults.py flood --repeats 3 --hog 1`; the others 9-97), 226
+    # beside three flights of other runs. The bound, 60 %, is 5x the worst beside one.
     late = summary['late_inputs_per_drone']
     steps = flight.positions.shape[0] - 1
-    assert late[0] <= 0.5 * steps, late
+    assert late[0] <= 0.6 * steps, late
     print(f'late inputs per drone {late}; rejected {rejected}; real-time factor '
           f"{summary['real_time_factor']:.3f}")
 

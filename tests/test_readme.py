@@ -37,6 +37,8 @@ BLOCK = re.compile(r'(?:<!-- readme-test: (?P<kind>[a-z ]+) -->\n)?```bash\n(?P<
 #: Commands not run, with the reason (matched against the start of the command).
 EXCLUDED = {
     './scripts/test': 'it is the command that runs this test',
+    './scripts/test-stress': 'it runs the system tests, this one included, K times (an hour); '
+                             'tests/test_scripts.py runs it on one test',
     "ros2 run swarm_sim swarm_up --prefix '/drone[01]/*=ip netns exec host1'":
         'needs a network namespace called host1 (tests/test_netns.py makes its own)',
 }

@@ -108,6 +108,20 @@ def test_scripts_test_fails_and_names_the_suite_whose_pytest_crashed(tmp_path):
     assert 'suite system_tests wrote no results' in output, output[-3000:]
 
 
+def test_stress_check_counts_each_tests_passes_over_the_runs(tmp_path):
+    env = dict(os.environ, SWARM_STRESS_RESULTS=str(tmp_path))
+    result = subprocess.run([str(ROOT / 'scripts' / 'test-stress'), '--runs', '2', '--hog', '1',
+                             '--', '-k', 'test_summary_passes_a_complete_run'], cwd=ROOT,
+                            env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert '| test_scripts::test_summary_passes_a_complete_run | 2 | 0 | 0 |' in result.stdout
+    assert '2 runs of the system tests, 1 busy processes beside them' in result.stdout
+    assert (tmp_path / 'stress.md').is_file() and len(list(tmp_path.glob('run*.xml'))) == 2
+    bad = subprocess.run([str(ROOT / 'scripts' / 'test-stress'), '--runs', '0'], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.startswith('error: --runs'), bad.stderr
+
+
 def environment(script):
     """Run ``script`` in bash from a fresh login environment; return its environment."""
     venv = str(ROOT / '.venv')
