@@ -1,8 +1,8 @@
 """``ros2 run swarm_sim inject``: change the noise of drones' relays while the swarm flies.
 
 Sets parameters of ``/drone<i>/noise_relay`` through the standard ROS 2 parameter services, so
-it does exactly what ``ros2 param set /drone1/noise_relay position_sigma 0.5`` does on a full
-ROS install (ros2cli is not installable here)::
+it does what ``ros2 param set /drone1/noise_relay position_sigma 0.5`` does (the real ros2cli,
+or the workspace's stand-in), for several relays and fields at once::
 
     ros2 run swarm_sim inject --drone 1 --position-sigma 0.5
     ros2 run swarm_sim inject --all --sigma 0.3 --dropout 0.1

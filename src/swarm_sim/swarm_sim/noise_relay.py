@@ -8,7 +8,7 @@ draw per decision is the thesis's model. In real time it publishes the first sta
 period, so a lost tick state (best effort) delays the view by one PID period. The noise
 parameters change at run time::
 
-    ros2 param set /drone1/noise_relay position_sigma 0.5      # on a ROS install
+    ros2 param set /drone1/noise_relay position_sigma 0.5      # ros2cli or the stand-in
     ros2 run swarm_sim inject --drone 1 --position-sigma 0.5   # the project's own client
 
 With every sigma, the dropout and the delay at zero it is an exact pass-through.
