@@ -242,8 +242,9 @@ def test_process_graph_starts_the_drones_once_the_simulator_is_heard(tmp_path):
     assert all(p.poll() is not None for p in graph.processes.values())
 
 
-def test_ctrl_c_stops_the_swarm_and_keeps_a_complete_run_folder(tmp_path):
-    """SIGINT, as Ctrl-C sends it, mid-flight: one error line, exit 1, the run folder kept."""
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['sigint', 'sigterm'])
+def test_ctrl_c_stops_the_swarm_and_keeps_a_complete_run_folder(tmp_path, sig):
+    """SIGINT (Ctrl-C) or SIGTERM mid-flight: one error line, exit 1, the run folder kept."""
     out = tmp_path / 'run'
     command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
                str(out), '--compose', '--record', '--clock', 'realtime', '--controller', 'boids']
@@ -252,15 +253,17 @@ def test_ctrl_c_stops_the_swarm_and_keeps_a_complete_run_folder(tmp_path):
                                    text=True)
         try:
             assert clock.wait_for(2.0), 'the simulator never reached 2 s'
-            process.send_signal(signal.SIGINT)
+            process.send_signal(sig)
             _, stderr = process.communicate(timeout=120)
         finally:
             if process.poll() is None:
                 process.kill()
     assert process.returncode == 1, stderr
-    assert 'Traceback' not in stderr and 'error: interrupted (Ctrl-C)' in stderr, stderr
+    said = 'Ctrl-C' if sig == signal.SIGINT else 'SIGTERM'
+    assert 'Traceback' not in stderr and f'error: interrupted ({said})' in stderr, stderr
     summary = json.loads((out / 'summary.json').read_text())
-    assert not summary['completed'] and 2.0 <= summary['sim_time_s'] < 12.0
+    # Stopped mid-flight: after 2 s of /clock, less the steps the bring-up's recorder lagged.
+    assert not summary['completed'] and 1.0 < summary['sim_time_s'] < 12.0, summary
     assert np.load(out / 'states.npz')['position'].shape[0] == \
         round(summary['sim_time_s'] * 40) + 1
     from mcap.reader import make_reader

@@ -14,6 +14,7 @@ import json
 import math
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 
@@ -345,6 +346,30 @@ def _drain(executor, taken, budget_s=1.0):
             return
 
 
+class _Interrupted:
+    """SIGINT and SIGTERM, caught as a flag that the flight loop checks.
+
+    Never raised inside a callback; installed even where the shell ignores SIGINT (a
+    background job). True once a signal came.
+    """
+
+    def __init__(self):
+        self.signal = None
+        self._previous = {sig: signal.signal(sig, self._on_signal)
+                          for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _on_signal(self, signum, frame):
+        self.signal = signum
+
+    def __bool__(self):
+        return self.signal is not None
+
+    def restore(self):
+        """Put the handlers back that were there before."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
 def _wait_until_silence_reported(executor, supervisor, labels, grace_s=SIM_DEATH_GRACE_S):
     """Spin until every node of ``labels`` reports WARN on /diagnostics, or ``grace_s`` passed."""
     from diagnostic_msgs.msg import DiagnosticStatus
@@ -360,10 +385,15 @@ def run_ros(args, scenario_file, scenario, model, reward):
     """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
                        scenario.seed, args.filter_sigma, args.shield)
-    rclpy.init(args=['swarm_up'])
+    # Ctrl-C and SIGTERM end the flight as a KeyboardInterrupt in this loop, not through
+    # rclpy's handler: that shuts the context down under a spinning executor, which then
+    # raises ExternalShutdownException or, inside its wait, a bare RuntimeError.
+    rclpy.init(args=['swarm_up'], signal_handler_options=SignalHandlerOptions.NO)
+    interrupted = _Interrupted()
     node = rclpy.create_node('swarm_up')
     executor = make_executor(args.executor)
     executor.add_node(node)
@@ -384,6 +414,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
 
     def heard_yet():   # spins the bring-up's node a moment: has the simulator been heard?
         executor.spin_once(timeout_sec=0.05)
+        if interrupted:
+            raise KeyboardInterrupt
         return supervisor.heard_simulator
 
     try:
@@ -398,6 +430,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
         last_check = 0.0
         while failure is None and not supervisor.done:
             executor.spin_once(timeout_sec=0.05)
+            if interrupted:
+                raise KeyboardInterrupt
             now = time.monotonic()
             if now - last_check < 0.2:
                 continue   # keep the loop on the messages; look at the processes at 5 Hz
@@ -434,9 +468,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
                 break
             progress.update(supervisor)
     except (KeyboardInterrupt, ExternalShutdownException):
-        # rclpy's own SIGINT/SIGTERM handler shuts the context down: spin_once then raises
-        # ExternalShutdownException, not KeyboardInterrupt.
-        failure = 'interrupted (Ctrl-C)'
+        failure = ('interrupted (SIGTERM)' if interrupted.signal == signal.SIGTERM else
+                   'interrupted (Ctrl-C)')
     finally:
         ended = time.monotonic()
         progress.close()
@@ -445,6 +478,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
             recorder.close()
         node.destroy_node()
         rclpy.try_shutdown()
+        interrupted.restore()
     k = supervisor.last_step
     wall = ended - (supervisor.first_state_wall or started)
     sim_time = max(k, 0) / scenario.pid_hz
