@@ -48,7 +48,10 @@ def build_parser():
                                                     'and obstacles')
     for name, kind, text in FIELDS:
         parser.add_argument(f'--{name.replace("_", "-")}', type=kind, help=text)
-    parser.add_argument('--timeout', type=float, default=10.0,
+    # 60 s: a swarm started one process per node just before `inject` (the README's
+    # `swarm_up &`) flew 27 s after inject started, beside one busy process on 2 cores (2 of 2
+    # runs of the README test; the relays answered after more than 10 s, the old default).
+    parser.add_argument('--timeout', type=float, default=60.0,
                         help='wait this long for each relay to answer, and with --all for the '
                              "simulator's states and every drone's relay to appear [s]")
     return parser
