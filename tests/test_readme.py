@@ -162,7 +162,8 @@ class OdomProbe:
         rclpy.try_shutdown(context=self._context)
 
 
-BLOCKS = readme_blocks()
+#: The README first, then the docs pages with commands (docs/results.md holds the experiments).
+BLOCKS = readme_blocks() + readme_blocks(ROOT / 'docs' / 'results.md')
 _RAN = set()   # commands run by an earlier block (./scripts/demo is in two)
 CASES = [pytest.param(kind, commands, id=f'block{index}-{kind.replace(" ", "-")}')
          for index, (kind, commands) in enumerate(BLOCKS)]
