@@ -108,3 +108,21 @@ def test_scale_with_models_given_as_paths_plots_each_trajectory(tmp_path):
     assert result.returncode == 0, result.stderr
     plots = sorted(p.name for p in (out / 'trajectories').iterdir())
     assert plots == ['boids_boids_default_n5.png', 'gnn_scaled_n6.png']
+
+
+def test_generalization_on_the_ros_graph_writes_the_inproc_row(tmp_path):
+    command = ['generalization', '--episodes', '1', '--seeds', 'test', '--controllers', 'boids',
+               '--duration', '3']
+    for transport in ('ros', 'inproc'):
+        result = experiment(*command, '--transport', transport, '--output',
+                            str(tmp_path / transport))
+        assert result.returncode == 0, result.stderr
+    with (tmp_path / 'ros' / 'trials.csv').open(newline='') as stream:
+        ros, = csv.DictReader(stream)
+    with (tmp_path / 'inproc' / 'trials.csv').open(newline='') as stream:
+        inproc, = csv.DictReader(stream)
+    assert ros['controller'] == 'boids' and int(ros['n_drones']) >= 3
+    assert not list(tmp_path.glob('ros/.trial.*'))   # the scenario file went with its run
+    keys = ('seed', 'n_drones', 'n_obstacles', 'collisions', 'drones_at_goal',
+            'time_to_goal_s', 'mean_time_to_goal_s', 'episode_reward')
+    assert {k: ros[k] for k in keys} == {k: inproc[k] for k in keys}

@@ -29,6 +29,7 @@ setup(
             'train = swarm_gnn_controller.train:main',
             'evaluate = swarm_gnn_controller.evaluate:main',
             'train_rl = swarm_gnn_controller.train_rl:main',
+            'dagger = swarm_gnn_controller.dagger:main',
             'gnn_controller = swarm_gnn_controller.controller_node:main',
         ],
         # Node classes, for composing several in one process (swarm_sim.bringup).

@@ -9,7 +9,7 @@ key                dtype, shape               meaning
 ``states``         float32 (B, T, E, 2*dim)   per entity [x, y, vx, vy] (2D) [m], [m/s]
 ``kinds``          int8 (E,)                  0 goal, 1 obstacle, 2 boid; order: the goal,
                                               the M obstacles, then the boids
-``mask``           bool (B, E)                entity present (False only for padded boids)
+``mask``           bool (B, E)                entity present (False for padded boids and obstacles)
 ``radii``          float32 (B, E)             obstacle radius, boid comfort size, 0 for goal
 ``n_boids``        int32 (B,)                 boids present per trajectory
 ``dt``             float64 ()                 time between states [s]
@@ -233,8 +233,8 @@ def validate(arrays: dict, source: str = 'dataset'):
     n = e - 1 - m
     if n < 1 or not np.array_equal(kinds, entity_kinds(m, n)):
         fail('kinds must be one goal (0), then the obstacles (1), then at least one boid (2)')
-    if not mask[:, :1 + m].all():
-        fail('mask must be True for the goal and every obstacle')
+    if not mask[:, 0].all():
+        fail('mask must be True for the goal')
     boid_mask = mask[:, 1 + m:]
     if np.any(boid_mask[:, 1:] & ~boid_mask[:, :-1]):
         fail('padded boids (mask False) must come after the present ones')

@@ -22,7 +22,7 @@ from boids_expert.cli import one_line, Parser, UsageError
 
 
 PRESETS = {'default': 'boids_default.yaml', 'thesis': 'boids_thesis.yaml',
-           'scaled': 'boids_scaled.yaml'}
+           'scaled': 'boids_scaled.yaml', 'general': 'boids_general.yaml'}
 DEFAULT_TRAJECTORIES = 2048
 DEFAULT_STEPS = 35
 DEFAULT_CHUNK = 2048
@@ -44,8 +44,10 @@ class SamplingParams:
     never closer than ``formation_min_gap``, the grid randomly rotated), each with a random
     horizontal velocity of magnitude in ``initial_speed``; obstacles at ``obstacle_fraction`` of
     the way from swarm centre to goal, shifted sideways by ``obstacle_offset``, radius in
-    ``obstacle_radius``. In 3D the swarm centre and the goal get altitudes in ``altitude`` and
-    the obstacles sit on the line between them. Every range is ``[low, high]``, drawn uniformly.
+    ``obstacle_radius``; ``n_obstacles`` is a count or a range ``[low, high]`` drawn per
+    scenario (absent obstacles are masked out). In 3D the swarm centre and the goal get
+    altitudes in ``altitude`` and the obstacles sit on the line between them. Every range is
+    ``[low, high]``, drawn uniformly.
     """
 
     dim: int
@@ -68,7 +70,17 @@ class SamplingParams:
         def fail(name, message):
             raise ValueError(f'sampling parameter {name!r} {message}')
 
-        for name in ('dim', 'min_agents', 'max_agents', 'n_obstacles'):
+        counts = self.n_obstacles
+        if isinstance(counts, (list, tuple)):
+            if (len(counts) != 2 or any(isinstance(c, bool) or not isinstance(c, (int, np.integer))
+                                        or c < 0 for c in counts) or counts[0] > counts[1]):
+                fail('n_obstacles', f'must be an integer >= 0 or a range [low, high] of them, '
+                     f'got {list(counts)!r}')
+            object.__setattr__(self, 'n_obstacles', (int(counts[0]), int(counts[1])))
+        integers = ['dim', 'min_agents', 'max_agents']
+        if not isinstance(self.n_obstacles, tuple):
+            integers.append('n_obstacles')
+        for name in integers:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 fail(name, f'must be an integer, got {value!r}')
@@ -114,6 +126,13 @@ class SamplingParams:
     def from_dict(cls, data: Mapping[str, Any]) -> 'SamplingParams':
         """Build from a mapping; every field is required and unknown keys are refused."""
         return cls(**check_config_keys(data, [f.name for f in fields(cls)], 'sampling'))
+
+    @property
+    def obstacle_counts(self) -> tuple:
+        """Return (fewest, most) obstacles per scenario."""
+        if isinstance(self.n_obstacles, tuple):
+            return self.n_obstacles
+        return (self.n_obstacles, self.n_obstacles)
 
     def to_dict(self) -> dict:
         """Plain dict (JSON friendly, ranges as lists)."""
@@ -199,6 +218,7 @@ class Scenarios:
         pos, vel: (B, N, dim) boid start positions [m] and velocities [m/s] (0 when padded).
         mask: (B, N) bool, boid present.
         goal: (B, dim) [m]; obstacles: (B, M, dim) [m]; obstacle_radii: (B, M) [m].
+        obstacle_mask: (B, M) bool, obstacle present (absent ones are zero).
 
     """
 
@@ -208,6 +228,7 @@ class Scenarios:
     goal: np.ndarray
     obstacles: np.ndarray
     obstacle_radii: np.ndarray
+    obstacle_mask: np.ndarray
 
 
 def _rotate(xy, angle):
@@ -219,7 +240,7 @@ def _rotate(xy, angle):
 def sample_scenarios(rng: np.random.Generator, n: int, sampling: SamplingParams) -> Scenarios:
     """Draw ``n`` random scenarios (see SamplingParams); the draws depend only on rng and n."""
     sp = sampling
-    n_max, m = sp.max_agents, sp.n_obstacles
+    n_max, m = sp.max_agents, sp.obstacle_counts[1]
 
     n_boids = rng.integers(sp.min_agents, n_max + 1, size=n)
     goal_xy = rng.uniform(sp.goal_low, sp.goal_high, size=(n, 2))
@@ -266,7 +287,13 @@ def sample_scenarios(rng: np.random.Generator, n: int, sampling: SamplingParams)
     mask = np.arange(n_max) < n_boids[:, None]
     pos = np.where(mask[..., None], pos, 0.0)
     vel = np.where(mask[..., None], vel, 0.0)
-    return Scenarios(pos, vel, mask, goal, obstacles, radii)
+    # A range of obstacle counts is drawn last, so fixed-count configs keep their draws.
+    low, high = sp.obstacle_counts
+    count = rng.integers(low, high + 1, size=n) if low < high else np.full(n, high)
+    obstacle_mask = np.arange(m) < count[:, None]
+    obstacles = np.where(obstacle_mask[..., None], obstacles, 0.0)
+    radii = np.where(obstacle_mask, radii, 0.0)
+    return Scenarios(pos, vel, mask, goal, obstacles, radii, obstacle_mask)
 
 
 def generate(n_trajectories: int, steps: int, seed: int, config: GeneratorConfig,
@@ -286,7 +313,7 @@ def generate(n_trajectories: int, steps: int, seed: int, config: GeneratorConfig
     if chunk_size < 1:
         raise ValueError(f'chunk size must be >= 1, got {chunk_size}')
     params, sp = config.boids, config.sampling
-    dim, m, n_max = sp.dim, sp.n_obstacles, sp.max_agents
+    dim, m, n_max = sp.dim, sp.obstacle_counts[1], sp.max_agents
     sc = sample_scenarios(np.random.default_rng(seed), n_trajectories, sp)
 
     boids = slice(1 + m, 1 + m + n_max)
@@ -303,10 +330,11 @@ def generate(n_trajectories: int, steps: int, seed: int, config: GeneratorConfig
             sl = slice(lo, min(lo + chunk_size, n_trajectories))
             pos, vel, mask = sc.pos[sl], sc.vel[sl], sc.mask[sl]
             goal, obstacles, radii = sc.goal[sl], sc.obstacles[sl], sc.obstacle_radii[sl]
+            obstacle_mask = sc.obstacle_mask[sl]
             states[sl, 0, boids, :dim] = pos
             states[sl, 0, boids, dim:] = vel
             for t in range(1, steps):
-                pos, vel = step(pos, vel, mask, goal, obstacles, radii, params)
+                pos, vel = step(pos, vel, mask, goal, obstacles, radii, params, obstacle_mask)
                 states[sl, t, boids, :dim] = pos
                 states[sl, t, boids, dim:] = vel
                 if bar is not None:
@@ -315,7 +343,8 @@ def generate(n_trajectories: int, steps: int, seed: int, config: GeneratorConfig
         if bar is not None:
             bar.close()
 
-    mask = np.concatenate([np.ones((n_trajectories, 1 + m), bool), sc.mask], axis=1)
+    mask = np.concatenate([np.ones((n_trajectories, 1), bool), sc.obstacle_mask, sc.mask],
+                          axis=1)
     radii = np.zeros((n_trajectories, 1 + m + n_max), dtype=np.float32)
     radii[:, 1:1 + m] = sc.obstacle_radii
     radii[:, boids] = np.where(sc.mask, params.size, 0.0)
@@ -354,8 +383,9 @@ def _build_parser() -> argparse.ArgumentParser:
                              '(default: the installed config/boids_default.yaml)')
     source.add_argument('--preset', choices=sorted(PRESETS),
                         help='shipped config: default (metres, Crazyflie-flyable), scaled '
-                             '(default, tuned for swarms of 3-15 at one goal) or thesis (Table '
-                             '3.2 units)')
+                             '(default, tuned for swarms of 3-15 at one goal), general (scaled, '
+                             'any approach direction, 0-3 obstacles, 3-12 boids: the '
+                             'generalization benchmark) or thesis (Table 3.2 units)')
     parser.add_argument('--min-agents', type=int, metavar='A',
                         help='fewest boids per trajectory (default: from the config)')
     parser.add_argument('--max-agents', type=int, metavar='B',
@@ -386,6 +416,10 @@ def _resolve_config(args) -> GeneratorConfig:
         return GeneratorConfig(config.boids, SamplingParams.from_dict(sp))
     except ValueError as exc:
         raise ValueError(f'{exc}; check --min-agents/--max-agents') from exc
+
+
+def _count_text(counts) -> str:
+    return str(counts[0]) if counts[0] == counts[1] else f'{counts[0]}-{counts[1]}'
 
 
 def main(argv=None) -> int:
@@ -419,7 +453,8 @@ def main(argv=None) -> int:
     if not args.quiet:
         print(f'wrote {args.out}: {args.trajectories} trajectories x {args.steps} steps, '
               f'{config.sampling.min_agents}-{config.sampling.max_agents} boids, '
-              f'{config.sampling.n_obstacles} obstacle(s), dim {config.sampling.dim}',
+              f'{_count_text(config.sampling.obstacle_counts)} obstacle(s), '
+              f'dim {config.sampling.dim}',
               file=sys.stderr)
     return 0
 

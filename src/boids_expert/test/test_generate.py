@@ -239,3 +239,31 @@ def test_plot_writes_png(tmp_path, capsys):
     code = plot.main([str(tmp_path / 'missing.npz'), '--out', str(png)])
     err = capsys.readouterr().err
     assert code != 0 and 'error: ' in err and 'no such file' in err
+
+
+def test_general_preset_draws_zero_to_three_obstacles_from_every_direction(tmp_path):
+    config = gen.load_config(gen.preset_path('general'))
+    assert config.sampling.obstacle_counts == (0, 3)
+    data = gen.generate(400, 3, 7, config)
+    obstacles = data.mask[:, 1:4]
+    counts = obstacles.sum(axis=1)
+    assert set(counts.tolist()) == {0, 1, 2, 3}
+    # Absent obstacles come last, have no radius, and the boids ignore them.
+    assert not np.any(obstacles[:, 1:] & ~obstacles[:, :-1])
+    assert np.all(data.radii[:, 1:4][~obstacles] == 0.0)
+    assert set(data.n_boids.tolist()) == set(range(3, 13))
+    boids, mask = data.boid_states()
+    centre = (boids[:, 0, :, :2] * mask[..., None]).sum(1) / mask.sum(1, keepdims=True)
+    towards = data.states[:, 0, 0, :2] - centre
+    angles = np.degrees(np.arctan2(towards[:, 1], towards[:, 0]))
+    assert np.histogram(angles, bins=4, range=(-180, 180))[0].min() > 50
+    dataset.save(tmp_path / 'general.npz', data)
+    assert np.array_equal(dataset.load(tmp_path / 'general.npz').mask, data.mask)
+
+
+def test_obstacle_count_range_is_validated():
+    sampling = gen.load_config(gen.preset_path('general')).sampling.to_dict()
+    with pytest.raises(ValueError, match="'n_obstacles' must be an integer >= 0 or a range"):
+        gen.SamplingParams.from_dict({**sampling, 'n_obstacles': [3, 1]})
+    with pytest.raises(ValueError, match="'n_obstacles' must be an integer >= 0 or a range"):
+        gen.SamplingParams.from_dict({**sampling, 'n_obstacles': [0, 1.5]})

@@ -15,7 +15,9 @@ from swarm_gnn_controller.graph import (
     build_swarm_graph,
     EDGE_KINDS,
     FeatureConfig,
+    from_frame,
     Graph,
+    to_frame,
     World,
 )
 from swarm_gnn_controller.model import ModelConfig, SwarmNet
@@ -76,6 +78,9 @@ class GnnDynamics(nn.Module):
         edges = {k: (self.edge_norm[k](graph.edges[k].features), graph.edges[k].mask)
                  for k in self.model_config.kinds}
         out = self.delta_norm.inverse(self.net(x, edges))
+        if graph.frame is not None:   # predicted in each receiver's goal frame
+            out = torch.cat([from_frame(part, graph.frame) for part in out.split(2, dim=-1)],
+                            dim=-1)
         if self.features.output == 'delta_state':
             return out
         v = graph.states[..., self.features.dim:]
@@ -122,6 +127,9 @@ class GnnDynamics(nn.Module):
         delta = next_boids - boids
         if self.features.output == 'delta_velocity':
             delta = delta[..., self.features.dim:]
+        if graph.frame is not None:   # the network predicts in each receiver's goal frame
+            delta = torch.cat([to_frame(part, graph.frame) for part in delta.split(2, dim=-1)],
+                              dim=-1)
         self.delta_norm.fit(delta, boid_mask)
 
     def normalization_stats(self) -> dict:

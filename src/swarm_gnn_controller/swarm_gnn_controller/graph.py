@@ -9,7 +9,11 @@ The swarm is described by padded arrays; the graph is dense and typed:
   ``boid -> boid`` (only other boids within ``sensing_radius``: what a drone perceives).
 
 Every feature is receiver-relative (sender minus receiver) except the receiver's own velocity,
-so predictions are invariant to translations of the whole scene. Distances to the goal and to
+so predictions are invariant to translations of the whole scene. With ``frame='goal'`` every
+vector (offsets, unit vectors, velocities) is also expressed in the receiver's goal frame, whose
+x axis points from the receiver to the goal it perceives, and the prediction is turned back
+into the world frame (``Graph.frame``): the policy is then equivariant to rotations of the
+whole scene in the plane, exactly, whatever its weights. Distances to the goal and to
 obstacles are clipped at ``far_clip`` so that a goal far outside the training distribution
 still gives a bounded, meaningful input ("the goal is far, in this direction").
 
@@ -25,6 +29,7 @@ import torch
 
 FEATURE_SCHEMA_VERSION = 1
 EDGE_KINDS = ('goal', 'obstacle', 'boid')
+FRAMES = ('world', 'goal')
 _EPS = 1e-6
 _MIN_SPEED = 0.05  # [m/s] below this the heading-frame features fade out
 
@@ -44,6 +49,9 @@ class FeatureConfig:
         heading_frame: also give goal and obstacle edges the (clipped) offset in the receiver's
             heading frame, [along, left of] the velocity direction (Boids' obstacle look-ahead
             works in that frame); the heading fades to 0 below 0.05 m/s.
+        frame: ``'world'`` (vectors as they are) or ``'goal'`` (every vector rotated into the
+            receiver's goal frame, x towards the goal; needs dim 2; the goal direction of a
+            receiver on the goal itself is +x of the world).
 
     """
 
@@ -53,12 +61,17 @@ class FeatureConfig:
     output: str = 'delta_state'
     dt: float = 0.2
     heading_frame: bool = False
+    frame: str = 'world'
 
     def __post_init__(self):
-        """Refuse unknown output kinds and non-positive sizes."""
+        """Refuse unknown output kinds and frames and non-positive sizes."""
         if self.output not in ('delta_state', 'delta_velocity'):
             raise ValueError(f"output must be 'delta_state' or 'delta_velocity', "
                              f'got {self.output!r}')
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be 'world' or 'goal', got {self.frame!r}")
+        if self.frame == 'goal' and self.dim != 2:
+            raise ValueError(f"frame 'goal' needs dim 2 (rotations in the plane), got {self.dim}")
         if self.sensing_radius <= 0 or self.far_clip <= 0 or self.dt <= 0:
             raise ValueError('sensing_radius, far_clip and dt must be > 0')
 
@@ -106,12 +119,40 @@ class EdgeSet(NamedTuple):
 
 
 class Graph(NamedTuple):
-    """Receiver states (B, N, 2d), features (B, N, F_node), mask (B, N), one EdgeSet per kind."""
+    """Receiver states (B, N, 2d), features (B, N, F_node), mask (B, N), one EdgeSet per kind.
+
+    ``frame`` (B, N, 2) is each receiver's goal direction when the features are in the goal
+    frame (:func:`to_frame`, :func:`from_frame`), else None.
+    """
 
     states: torch.Tensor
     nodes: torch.Tensor
     node_mask: torch.Tensor
     edges: dict
+    frame: Optional[torch.Tensor] = None
+
+
+def to_frame(vec: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
+    """Rotate planar vectors (..., 2) into the frames (..., 2) whose x axis is ``frame``."""
+    c, s = frame[..., 0:1], frame[..., 1:2]
+    x, y = vec[..., 0:1], vec[..., 1:2]
+    return torch.cat([c * x + s * y, c * y - s * x], dim=-1)
+
+
+def from_frame(vec: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
+    """Rotate planar vectors (..., 2) given in the frames ``frame`` back into the world."""
+    c, s = frame[..., 0:1], frame[..., 1:2]
+    x, y = vec[..., 0:1], vec[..., 1:2]
+    return torch.cat([c * x - s * y, s * x + c * y], dim=-1)
+
+
+def goal_frame(recv_pos: torch.Tensor, goal_pos: torch.Tensor) -> torch.Tensor:
+    """Return unit vectors (..., 2) from receivers to the goal (+x where they coincide)."""
+    rel = goal_pos - recv_pos
+    dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
+    x_axis = torch.zeros_like(rel)
+    x_axis[..., 0] = 1.0
+    return torch.where(dist > _EPS, rel / dist.clamp_min(_EPS), x_axis)
 
 
 def _relative(recv_pos: torch.Tensor, send_pos: torch.Tensor):
@@ -149,6 +190,13 @@ def _edge_sets(
     rp = recv[..., None, :d]  # (B, N, 1, d)
     rv = recv[..., None, d:]
     rmask = recv_mask[:, :, None]
+    if cfg.frame == 'goal':   # every vector in the receiver's goal frame
+        frame = goal_frame(rp, goal_pos)  # (B, N, 1, 2)
+        rp, rv = torch.zeros_like(rp), to_frame(rv, frame)
+        goal_pos = to_frame(goal_pos - recv[..., None, :d], frame)
+        obstacle_pos = to_frame(obstacle_pos - recv[..., None, :d], frame)
+        boid_senders = torch.cat([to_frame(boid_senders[..., :d] - recv[..., None, :d], frame),
+                                  to_frame(boid_senders[..., d:], frame)], dim=-1)
 
     def in_heading_frame(vec):  # (..., d) -> [(..., 1), (..., 1)]: along, left of the heading
         if not cfg.heading_frame:
@@ -228,7 +276,7 @@ def build_swarm_graph(
         goal = world.goal[:, None, None]
         obst = world.obstacles[:, None]
     edges = _edge_sets(cfg, boids, boid_mask, senders, sender_mask, world, goal, obst)
-    return Graph(boids, boids[..., d:], boid_mask, edges)
+    return _graph(cfg, boids, boid_mask, edges, goal)
 
 
 def build_local_graph(
@@ -252,10 +300,19 @@ def build_local_graph(
         :func:`build_swarm_graph` for the same perceived states.
 
     """
-    d = cfg.dim
     recv = own[:, None]
     recv_mask = torch.ones(own.shape[0], 1, dtype=torch.bool, device=own.device)
-    edges = _edge_sets(
-        cfg, recv, recv_mask, others[:, None], others_mask[:, None], world,
-        world.goal[:, None, None], world.obstacles[:, None])
-    return Graph(recv, recv[..., d:], recv_mask, edges)
+    goal = world.goal[:, None, None]
+    edges = _edge_sets(cfg, recv, recv_mask, others[:, None], others_mask[:, None], world, goal,
+                       world.obstacles[:, None])
+    return _graph(cfg, recv, recv_mask, edges, goal)
+
+
+def _graph(cfg: FeatureConfig, recv: torch.Tensor, recv_mask: torch.Tensor, edges: dict,
+           goal_pos: torch.Tensor) -> Graph:
+    """Return the Graph of receivers ``recv`` (B, N, 2d) seeing the goal at (B, N or 1, 1, d)."""
+    d = cfg.dim
+    if cfg.frame != 'goal':
+        return Graph(recv, recv[..., d:], recv_mask, edges)
+    frame = goal_frame(recv[..., :d], goal_pos[:, :, 0])
+    return Graph(recv, to_frame(recv[..., d:], frame), recv_mask, edges, frame)

@@ -72,6 +72,8 @@ class TrainConfig:
     # 'delta_state' (predict the change of [p, v]) or 'delta_velocity' (p' = p + dt v').
     output: str = 'delta_velocity'
     heading_frame: bool = False  # goal/obstacle offsets also in the receiver's heading frame
+    # 'world', or 'goal': every vector in the receiver's goal frame (rotation-equivariant).
+    frame: str = 'world'
     # Network widths (model.ModelConfig).
     edge_hidden: list = field(default_factory=lambda: [128, 128])
     aggregate_hidden: list = field(default_factory=list)
@@ -179,7 +181,7 @@ def build_dynamics(cfg: TrainConfig, data: SwarmData, rng: np.random.Generator) 
     """Create the model and fit its normalisation on random states of ``data``."""
     features = FeatureConfig(dim=data.dim, sensing_radius=cfg.sensing_radius,
                              far_clip=cfg.far_clip, output=cfg.output, dt=data.dt,
-                             heading_frame=cfg.heading_frame)
+                             heading_frame=cfg.heading_frame, frame=cfg.frame)
     dyn = GnnDynamics(features, model_config_for(
         features, edge_hidden=cfg.edge_hidden, aggregate_hidden=cfg.aggregate_hidden,
         node_hidden=cfg.node_hidden, aggregation=cfg.aggregation)).to(data.boids.device)

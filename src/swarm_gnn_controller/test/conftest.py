@@ -78,11 +78,11 @@ def random_swarm(batch=3, n=5, m=2, seed=0, spread=1.5):
     return boids, mask, world
 
 
-def make_dynamics(sensing_radius=2.0, seed=0, output_kind='delta_state', **sizes):
+def make_dynamics(sensing_radius=2.0, seed=0, output_kind='delta_state', frame='world', **sizes):
     """Return an untrained model with non-trivial normalisation statistics."""
     torch.manual_seed(seed)
     features = FeatureConfig(dim=2, sensing_radius=sensing_radius, far_clip=4.0,
-                             output=output_kind, dt=DT)
+                             output=output_kind, dt=DT, frame=frame)
     sizes = {'edge_hidden': (32, 32), 'node_hidden': (16, 16), **sizes}
     dyn = GnnDynamics(features, model_config_for(features, **sizes))
     boids, mask, world = random_swarm(batch=16, n=5, m=2, seed=seed + 100)

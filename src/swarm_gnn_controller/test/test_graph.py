@@ -1,3 +1,5 @@
+import math
+
 from conftest import make_dynamics, random_swarm
 import numpy as np
 import pytest
@@ -108,3 +110,66 @@ def test_heading_frame_features_are_rotation_invariant():
     still = boids.clone()
     still[..., 2:] = 0
     assert (build_swarm_graph(cfg, still, mask, world).edges['goal'].features[..., -2:] == 0).all()
+
+
+def _rotate(v, angle):
+    """Rotate planar vectors v (..., 2) by ``angle`` [rad]."""
+    c, s = math.cos(angle), math.sin(angle)
+    return torch.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], -1)
+
+
+def _rotate_scene(boids, world, angle, about):
+    """Rotate the whole scene (states (B, N, 4), World) by ``angle`` about the point ``about``."""
+    pos = _rotate(boids[..., :2] - about, angle) + about
+    vel = _rotate(boids[..., 2:], angle)
+    return torch.cat([pos, vel], -1), World(
+        _rotate(world.goal - about, angle) + about,
+        _rotate(world.obstacles - about, angle) + about, world.obstacle_radii,
+        world.obstacle_mask)
+
+
+@pytest.mark.parametrize('output', ['delta_velocity', 'delta_state'])
+def test_goal_frame_policy_is_rotation_equivariant(output):
+    """Rotating the whole scene rotates every predicted change, to float precision."""
+    torch.manual_seed(0)
+    dyn = make_dynamics(output_kind=output, frame='goal').double()
+    boids, mask, world = random_swarm(batch=3, n=6, m=2)
+    boids, world = boids.double(), World(*(t.double() if t.is_floating_point() else t
+                                           for t in world))
+    with torch.no_grad():
+        reference = dyn.delta(boids, mask, world)
+        for angle in (0.3, math.pi / 2, 2.5, -1.9):
+            about = torch.tensor([1.3, -0.7], dtype=torch.float64)
+            turned_boids, turned_world = _rotate_scene(boids, world, angle, about)
+            turned = dyn.delta(turned_boids, mask, turned_world)
+            expected = torch.cat([_rotate(part, angle) for part in reference.split(2, -1)], -1)
+            torch.testing.assert_close(turned[mask], expected[mask], rtol=0, atol=1e-9)
+
+
+def test_world_frame_policy_is_not_rotation_equivariant():
+    """The check above can fail: the thesis's world-frame features are not equivariant."""
+    torch.manual_seed(0)
+    dyn = make_dynamics().double()
+    boids, mask, world = random_swarm(batch=3, n=6, m=2)
+    boids, world = boids.double(), World(*(t.double() if t.is_floating_point() else t
+                                           for t in world))
+    with torch.no_grad():
+        reference = dyn.delta(boids, mask, world)
+        turned_boids, turned_world = _rotate_scene(boids, world, 1.0, torch.zeros(2).double())
+        turned = dyn.delta(turned_boids, mask, turned_world)
+    assert (turned[mask][:, 2:] - _rotate(reference[mask][:, 2:], 1.0)).abs().max() > 1e-3
+
+
+def test_goal_frame_on_the_goal_falls_back_to_the_world_x_axis():
+    cfg = FeatureConfig(dim=2, frame='goal')
+    boids = torch.tensor([[[1.0, 2.0, 0.3, 0.0]]])
+    world = World(torch.tensor([[1.0, 2.0]]), torch.zeros(1, 0, 2), torch.zeros(1, 0),
+                  torch.zeros(1, 0, dtype=torch.bool))
+    g = build_swarm_graph(cfg, boids, torch.ones(1, 1, dtype=torch.bool), world)
+    assert g.frame[0, 0].tolist() == [1.0, 0.0]
+    assert torch.isfinite(g.edges['goal'].features).all()
+
+
+def test_goal_frame_needs_the_plane():
+    with pytest.raises(ValueError, match='dim 2'):
+        FeatureConfig(dim=3, frame='goal')

@@ -1,0 +1,404 @@
+"""Closed-loop data aggregation (DAgger, Ross et al. 2011) for the swarm GNN.
+
+    ros2 run swarm_gnn_controller dagger --model gnn_general_bc.pt --out gnn_general.pt
+
+Imitation of open-loop demonstrations compounds small errors in closed loop: the learner drifts
+into states the expert never visited, exactly where the swarm meets an obstacle. DAgger lets the
+learner fly and the expert label what it visits. Each round:
+
+1. the current learner flies ``episodes_per_round`` procedural scenarios
+   (``swarm_sim.procedural``, the ``train`` seed range, a new block of seeds every round)
+   in-process through the PID and the physics, with the per-drone pipeline the controller node
+   uses (``swarm_sim.episode.run_episode``: relay, filter, policy, shield, clip);
+2. at every controller tick the Boids expert labels each drone's view: the velocity setpoint
+   it would command from the same inputs (``BoidsPolicy.command``);
+3. the labels join those of earlier rounds, and the learner trains on all of them (plus
+   single-step windows of its demonstrations, so that it does not forget them) for
+   ``epochs_per_round`` epochs.
+
+The closed-loop error of a round is the learner's mean squared command error against the
+expert's labels on the states it visited itself, in (m/s)^2. Writes the checkpoint,
+``<stem>_report.json`` (every round) and ``<stem>_dagger.png`` next to it.
+"""
+
+import argparse
+from dataclasses import asdict, dataclass
+import json
+import math
+from pathlib import Path
+import sys
+import tempfile
+import time
+from typing import Optional
+
+import numpy as np
+import torch
+
+from swarm_gnn_controller.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from swarm_gnn_controller.graph import World
+from swarm_gnn_controller.train import config_values, resolve_device
+
+
+@dataclass
+class DaggerConfig:
+    """Everything a DAgger run depends on (filled from YAML, then command-line flags)."""
+
+    model: str = ''            # checkpoint the learner starts from (name or path)
+    out: str = ''              # checkpoint to write (.pt)
+    expert: str = 'scaled'     # Boids preset or generator YAML that labels the states
+    demos: str = ''            # optional demonstration .npz mixed in (single-step windows)
+    demo_batch_size: int = 64  # demonstration windows per gradient step (0: none)
+    rounds: int = 6
+    episodes_per_round: int = 96
+    seed_offset: int = 0       # first seed: the train range's start + seed_offset
+    duration_s: float = 0.0    # episode length [s]; 0: the scenario's
+    shield: bool = False       # fly (and label) with the safety shield, as --shield does
+    epochs_per_round: int = 4
+    batch_size: int = 256
+    lr: float = 3e-4
+    lr_final: float = 3e-5     # cosine from lr to lr_final over all rounds
+    grad_clip: float = 1.0
+    workers: int = 2           # processes flying episodes
+    threads: int = 2           # torch threads for training
+    device: str = 'cpu'
+    seed: int = 0
+    progress: bool = True
+
+    @classmethod
+    def from_sources(cls, yaml_path: Optional[str], overrides: dict) -> 'DaggerConfig':
+        """Return defaults, updated by a YAML file, updated by explicit overrides."""
+        cfg = cls(**config_values(cls, yaml_path, overrides))
+        for name in ('rounds', 'episodes_per_round', 'epochs_per_round', 'batch_size',
+                     'workers', 'threads'):
+            if getattr(cfg, name) < 1:
+                raise ValueError(f'{name} must be >= 1, got {getattr(cfg, name)}')
+        if cfg.seed_offset < 0 or cfg.demo_batch_size < 0 or cfg.duration_s < 0:
+            raise ValueError('seed_offset, demo_batch_size and duration_s must be >= 0')
+        if not cfg.model or not cfg.out:
+            raise ValueError('give --model (the learner to start from) and --out')
+        return cfg
+
+
+# ----------------------------------------------------------------------------- labelling
+
+class LabellingPolicy:
+    """Flies ``learner`` and records, per call, the inputs and the ``expert``'s command.
+
+    It stands where the controller node's policy stands, so the learner sees exactly what it
+    would see in flight (filtered, and later shielded and clipped by the same code).
+    """
+
+    def __init__(self, learner, expert):
+        self.learner = learner
+        self.expert = expert
+        self.samples = []
+
+    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):
+        """Return the learner's command; keep the view and the expert's label."""
+        label = self.expert.command(own, others, others_mask, goal, obstacles, obstacle_radii)
+        cmd = self.learner.command(own, others, others_mask, goal, obstacles, obstacle_radii)
+        for b in range(len(own)):
+            keep = np.asarray(others_mask[b], bool)
+            self.samples.append((np.asarray(own[b], np.float32),
+                                 np.asarray(others[b], np.float32)[keep],
+                                 np.asarray(goal[b], np.float32),
+                                 np.asarray(obstacles[b], np.float32),
+                                 np.asarray(obstacle_radii[b], np.float32),
+                                 np.asarray(label[b], np.float32),
+                                 np.asarray(cmd[b], np.float32)))
+        return cmd
+
+
+def fly_and_label(task):
+    """Fly one episode with the learner at ``path``; return (samples, episode stats)."""
+    path, expert_name, seed, duration, shield, threads = task
+    torch.set_num_threads(threads)
+    from boids_expert.policy import make_policy
+    from swarm_gnn_controller.policy import GnnPolicy
+    from swarm_sim.episode import run_episode
+    from swarm_sim.procedural import generate_scenario
+    from swarm_sim.safety import SafetyParams
+
+    cache = fly_and_label.__dict__.setdefault('cache', {})
+    if cache.get('path') != path:
+        cache.update(path=path, learner=GnnPolicy.from_checkpoint(path))
+    if cache.get('expert_name') != expert_name:
+        cache.update(expert_name=expert_name, expert=make_policy(expert_name))
+    scenario = generate_scenario(seed)
+    if duration:
+        scenario = scenario.replace(duration_s=duration)
+    policy = LabellingPolicy(cache['learner'], cache['expert'])
+    result = run_episode(scenario, policy, safety=SafetyParams() if shield else None)
+    m = result.metrics
+    stats = {'seed': seed, 'n_drones': scenario.n_drones,
+             'n_obstacles': len(scenario.obstacles), 'collisions': m['collisions'],
+             'drones_at_goal': m['drones_at_goal'],
+             'all_at_goal': m['drones_at_goal'] == scenario.n_drones}
+    return policy.samples, stats
+
+
+# ----------------------------------------------------------------------------- data
+
+class LabelledViews:
+    """Aggregated single-drone views and the expert's labels, as padded tensors.
+
+    own (S, 4), others (S, K, 4) + mask (S, K), goal (S, 2), obstacles (S, M, 2), radii and
+    mask (S, M), label (S, 2) the expert's velocity command [m/s], cmd (S, 2) the learner's.
+    """
+
+    def __init__(self):
+        self.parts = []
+
+    def add(self, samples: list) -> None:
+        """Append samples of :class:`LabellingPolicy`."""
+        self.parts.extend(samples)
+
+    def __len__(self) -> int:
+        return len(self.parts)
+
+    def tensors(self, device) -> dict:
+        """Return the padded tensors of every sample so far."""
+        k = max((len(s[1]) for s in self.parts), default=0)
+        m = max((len(s[3]) for s in self.parts), default=0)
+        n = len(self.parts)
+        others = np.zeros((n, k, 4), np.float32)
+        others_mask = np.zeros((n, k), bool)
+        obstacles = np.zeros((n, m, 2), np.float32)
+        radii = np.zeros((n, m), np.float32)
+        obstacle_mask = np.zeros((n, m), bool)
+        for i, (_, o, _, obs, r, _, _) in enumerate(self.parts):
+            others[i, :len(o)], others_mask[i, :len(o)] = o, True
+            obstacles[i, :len(obs)], radii[i, :len(obs)], obstacle_mask[i, :len(obs)] = \
+                obs, r, True
+        stack = {name: np.stack([s[j] for s in self.parts]) for j, name in
+                 ((0, 'own'), (2, 'goal'), (5, 'label'), (6, 'cmd'))}
+        out = {**stack, 'others': others, 'others_mask': others_mask, 'obstacles': obstacles,
+               'radii': radii, 'obstacle_mask': obstacle_mask}
+        return {name: torch.from_numpy(a).to(device) for name, a in out.items()}
+
+
+def view_loss(dyn, batch: dict) -> torch.Tensor:
+    """Return the mean squared error of the predicted velocity change, in normalised units."""
+    world = World(batch['goal'], batch['obstacles'], batch['radii'], batch['obstacle_mask'])
+    delta = dyn.local_delta(batch['own'], batch['others'], batch['others_mask'], world)
+    d = dyn.features.dim
+    target = batch['label'] - batch['own'][:, d:]
+    std = dyn.delta_norm.std[-d:]
+    return (((delta[:, d:] - target) / std) ** 2).mean()
+
+
+def closed_loop_error(samples: list) -> float:
+    """Return the mean squared command error [(m/s)^2] of the learner against the labels."""
+    if not samples:
+        return float('nan')
+    label = np.stack([s[5] for s in samples])
+    cmd = np.stack([s[6] for s in samples])
+    return float(((cmd - label) ** 2).sum(-1).mean())
+
+
+# ----------------------------------------------------------------------------- loop
+
+def _fly_round(path, cfg: DaggerConfig, seeds: list, pool, bar=None):
+    tasks = [(str(path), cfg.expert, s, cfg.duration_s, cfg.shield, 1) for s in seeds]
+    results = pool.imap_unordered(fly_and_label, tasks) if pool else map(fly_and_label, tasks)
+    samples, stats = [], []
+    for part, st in results:
+        samples.extend(part)
+        stats.append(st)
+        if bar is not None:
+            bar.update(1)
+    stats.sort(key=lambda s: s['seed'])
+    return samples, stats
+
+
+def _summary(stats: list) -> dict:
+    n = len(stats)
+    return {'episodes': n,
+            'contact_free': sum(s['collisions'] == 0 for s in stats) / n,
+            'all_at_goal': sum(bool(s['all_at_goal']) for s in stats) / n}
+
+
+def _train_round(dyn, opt, views: LabelledViews, demos, cfg: DaggerConfig, rng, device,
+                 lr_at) -> float:
+    from swarm_gnn_controller.data import windows
+    from swarm_gnn_controller.train import masked_mse
+
+    data = views.tensors(device)
+    s = len(views)
+    total, steps = 0.0, 0
+    dyn.train()
+    for epoch in range(cfg.epochs_per_round):
+        for g in opt.param_groups:
+            g['lr'] = lr_at(epoch)
+        order = torch.from_numpy(rng.permutation(s)).to(device)
+        for lo in range(0, s, cfg.batch_size):
+            idx = order[lo:lo + cfg.batch_size]
+            loss = view_loss(dyn, {k: v[idx] for k, v in data.items()})
+            if demos is not None:
+                data_d, ref = demos
+                traj = torch.from_numpy(rng.integers(0, len(data_d), cfg.demo_batch_size))
+                start = torch.from_numpy(
+                    rng.integers(0, data_d.boids.shape[1] - 1, cfg.demo_batch_size))
+                states, mask, world = windows(data_d, traj.to(device), start.to(device), 1)
+                pred = dyn.rollout(states[:, 0], mask, world, 1)
+                loss = loss + masked_mse(pred, states[:, 1:], mask) / ref
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(dyn.parameters(), cfg.grad_clip)
+            opt.step()
+            total += float(loss.detach())
+            steps += 1
+    dyn.eval()
+    return total / max(steps, 1)
+
+
+def dagger(cfg: DaggerConfig) -> dict:
+    """Run DAgger as configured; write the checkpoint, report and figure; return the report."""
+    from swarm_sim.procedural import seed_range
+
+    t_start = time.perf_counter()
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    device = resolve_device(cfg.device)
+    start = load_checkpoint(cfg.model, device=device)
+    dyn = start.dynamics.to(device)
+    for p in dyn.parameters():
+        p.requires_grad_(True)
+    demos = None
+    if cfg.demos and cfg.demo_batch_size > 0:
+        from swarm_gnn_controller.data import load_npz, persistence_mse
+        data = load_npz(cfg.demos).to(device).trim()
+        demos = (data, persistence_mse(data))
+    seeds = seed_range('train', cfg.rounds * cfg.episodes_per_round, cfg.seed_offset)
+    opt = torch.optim.Adam(dyn.parameters(), lr=cfg.lr)
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    views = LabelledViews()
+    history = []
+    total_epochs = cfg.rounds * cfg.epochs_per_round
+
+    def lr_schedule(round_index):
+        def lr_at(epoch):
+            t = (round_index * cfg.epochs_per_round + epoch) / max(total_epochs - 1, 1)
+            return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1 + math.cos(math.pi * t))
+        return lr_at
+
+    import multiprocessing
+
+    from tqdm import tqdm
+
+    pool = (multiprocessing.get_context('spawn').Pool(cfg.workers) if cfg.workers > 1
+            else None)
+    bar = tqdm(total=(cfg.rounds + 1) * cfg.episodes_per_round, unit='episode',
+               desc='dagger', disable=not cfg.progress, file=sys.stderr, dynamic_ncols=True)
+    try:
+        with tempfile.TemporaryDirectory(prefix='.dagger.', dir=out.parent) as tmp:
+            for r in range(cfg.rounds + 1):
+                t0 = time.perf_counter()
+                path = Path(tmp) / f'round{r}.pt'
+                save_checkpoint(path, dyn, start.dt, train_config=start.train_config)
+                block = seeds[r * cfg.episodes_per_round:(r + 1) * cfg.episodes_per_round] \
+                    if r < cfg.rounds else \
+                    seed_range('train', cfg.episodes_per_round,
+                               cfg.seed_offset + cfg.rounds * cfg.episodes_per_round)
+                samples, stats = _fly_round(path, cfg, block, pool, bar)
+                row = {'round': r, 'seeds': [block[0], block[-1]],
+                       'closed_loop_error': closed_loop_error(samples),
+                       'labels_this_round': len(samples), **_summary(stats),
+                       'fly_time_s': time.perf_counter() - t0}
+                if r < cfg.rounds:   # the last flight only measures the final learner
+                    views.add(samples)
+                    t1 = time.perf_counter()
+                    row['train_loss'] = _train_round(dyn, opt, views, demos, cfg, rng, device,
+                                                     lr_schedule(r))
+                    row['labels_total'] = len(views)
+                    row['train_time_s'] = time.perf_counter() - t1
+                history.append(row)
+                msg = (f"dagger: round {r}: closed-loop error {row['closed_loop_error']:.4f} "
+                       f"(m/s)^2, contact-free {row['contact_free']:.2f}, all at goal "
+                       f"{row['all_at_goal']:.2f}, {len(views)} labels")
+                bar.write(msg) if cfg.progress else print(msg, file=sys.stderr, flush=True)
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.close()
+            pool.join()
+    total = time.perf_counter() - t_start
+    config = {**start.train_config, 'dagger': asdict(cfg)}
+    metrics = {**start.metrics, 'dagger_rounds': history, 'dagger_time_s': total}
+    save_checkpoint(out, dyn, start.dt, train_config=config, metrics=metrics, data=start.data)
+    report = {'checkpoint': str(out), 'started_from': start.source, 'config': asdict(cfg),
+              'rounds': history, 'labels': len(views), 'total_time_s': total}
+    stem = out.with_suffix('')
+    Path(f'{stem}_report.json').write_text(json.dumps(report, indent=2) + '\n')
+    plot_rounds(history, f'{stem}_dagger.png', title=out.stem)
+    return report
+
+
+def plot_rounds(history: list, path: str, title: str = '') -> None:
+    """Save the per-round closed-loop error and flight outcomes."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    rounds = [r['round'] for r in history]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    ax1.semilogy(rounds, [r['closed_loop_error'] for r in history], marker='o')
+    ax1.set_xlabel('round (the learner of round r flies before training on its labels)')
+    ax1.set_ylabel('closed-loop command error [(m/s)^2]')
+    ax1.grid(True, which='both', alpha=0.3)
+    ax2.plot(rounds, [r['contact_free'] for r in history], marker='o', label='no contact')
+    ax2.plot(rounds, [r['all_at_goal'] for r in history], marker='s', label='all at goal')
+    ax2.set_xlabel('round')
+    ax2.set_ylabel("share of the round's episodes (train seeds)")
+    ax2.set_ylim(0, 1.02)
+    ax2.grid(alpha=0.3)
+    ax2.legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser (unset flags leave YAML/defaults untouched)."""
+    p = argparse.ArgumentParser(prog='dagger', description=__doc__.split('\n\n')[0])
+    p.add_argument('--model', default=None, help='learner checkpoint to start from')
+    p.add_argument('--out', default=None, help='checkpoint to write (.pt)')
+    p.add_argument('--config', default=None, help='YAML with DaggerConfig fields')
+    p.add_argument('--expert', default=None, help='Boids preset or YAML (default scaled)')
+    p.add_argument('--demos', default=None, help='demonstration .npz mixed into training')
+    p.add_argument('--rounds', type=int, default=None)
+    p.add_argument('--episodes-per-round', type=int, default=None)
+    p.add_argument('--epochs-per-round', type=int, default=None)
+    p.add_argument('--duration', dest='duration_s', type=float, default=None,
+                   help="episode length [s] (default: the scenario's 15 s)")
+    p.add_argument('--workers', type=int, default=None, help='processes flying episodes')
+    p.add_argument('--threads', type=int, default=None, help='torch threads for training')
+    p.add_argument('--seed', type=int, default=None)
+    p.add_argument('--no-progress', dest='progress', action='store_false', default=None)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of ``ros2 run swarm_gnn_controller dagger``."""
+    args = vars(build_parser().parse_args(argv))
+    yaml_path = args.pop('config')
+    try:
+        cfg = DaggerConfig.from_sources(yaml_path, args)
+        report = dagger(cfg)
+    except (ValueError, OSError, CheckpointError) as exc:
+        print(f'dagger: {exc}', file=sys.stderr)
+        return 1
+    last = report['rounds'][-1]
+    print(json.dumps({'checkpoint': report['checkpoint'], 'labels': report['labels'],
+                      'closed_loop_error': last['closed_loop_error'],
+                      'contact_free': last['contact_free'], 'all_at_goal': last['all_at_goal'],
+                      'total_time_s': round(report['total_time_s'], 1)}))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
