@@ -8,7 +8,8 @@ seed ``seed + t`` for every controller and sigma, so controllers meet the same n
 ``generalization``: every controller flies the same E procedural scenarios
 (:mod:`swarm_sim.procedural`: 3-12 drones, 0-3 obstacles, any goal and approach direction), one
 per seed of a seed range (``heldout`` by default; the seed also seeds the noise), the Boids
-expert always among them as the anchor. It reports the shares of contact-free episodes and of
+expert (``boids:general``, the rules the default GNN imitates) always among them as the
+anchor. It reports the shares of contact-free episodes and of
 episodes that end with every drone at the goal, with 95 % Wilson score intervals, overall, by
 obstacle count and by drone count, the time until the last drone arrived (mean with a Student t
 95 % CI, median), and plots the trajectories of a few failed episodes (``failures/``).
@@ -49,6 +50,9 @@ _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
 
 #: The GNN that ``generalization`` flies by default, beside the anchor.
 DEFAULT_GNN = 'gnn_noise'
+#: The expert every ``generalization`` run flies: the Boids rules the default GNN imitates
+#: (boids_expert's ``general`` preset, the ``scaled`` rules with the benchmark's sampling).
+ANCHOR = 'boids:general'
 GENERALIZATION_FIELDS = (
     'controller', 'model', 'sigma', 'episode', 'seed', 'n_drones', 'n_obstacles',
     'goal_tolerance_m', 'collisions', 'contact_free', 'first_collision_time_s', 'drones_at_goal',
@@ -665,7 +669,7 @@ def build_parser():
         help='procedural scenarios: contact-free and at-goal shares',
         description='Every controller flies the same procedural scenarios (swarm_sim.procedural), '
                     "one per seed of --seeds, for the scenarios' 15 s unless --duration; the "
-                    'Boids expert (boids) is always flown as the anchor.',
+                    f'Boids expert ({ANCHOR}) is always flown as the anchor.',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     general.add_argument('--episodes', type=int, default=200,
                          help='procedural scenarios (episode k: seed k of the range)')
@@ -679,10 +683,10 @@ def build_parser():
     general.add_argument('--sigma', type=float, default=0.0,
                          help='test noise sigma (+kf filters assume it)')
     general.add_argument('--controllers', nargs='+', type=controller_spec,
-                         default=[controller_spec(c) for c in (DEFAULT_GNN, 'boids')],
+                         default=[controller_spec(c) for c in (DEFAULT_GNN, ANCHOR)],
                          help='boids, boids:PRESET, gnn_NAME or gnn:PATH, with +kf and/or '
-                              '+shield as for noise-sweep; boids is always flown as the anchor '
-                              '(added if not given)')
+                              f'+shield as for noise-sweep; {ANCHOR} is always flown as the '
+                              'anchor (added if not given)')
     general.add_argument('--failure-plots', type=int, default=4, metavar='K',
                          help='trajectory plots of up to K failed episodes per controller '
                               '(failures/)')
@@ -816,7 +820,7 @@ def generalization(args):
     from swarm_sim.procedural import DURATION_S, seed_range
     from swarm_sim.run_output import _atomic_write
 
-    anchor = controller_spec('boids')
+    anchor = controller_spec(ANCHOR)
     args.controllers = list(dict.fromkeys(map(tuple, args.controllers)))   # once each
     if anchor not in args.controllers:
         args.controllers.append(anchor)

@@ -100,7 +100,7 @@ def test_boids_is_always_the_anchor():
     parser = experiment.build_parser()
     args = parser.parse_args(['generalization'])
     assert args.controllers == [experiment.controller_spec(experiment.DEFAULT_GNN),
-                                ('boids', 'default')]
+                                ('boids', 'general')]
     assert args.seeds == 'heldout' and args.episodes == 200 and args.sigma == 0.0
 
 
@@ -112,7 +112,8 @@ def _rows(folder):
 def test_generalization_writes_resumes_and_refuses_bad_input(tmp_path, capsys):
     out = tmp_path / 'gen'
     argv = ['generalization', '--episodes', '2', '--seeds', 'test', '--workers', '1',
-            '--controllers', 'boids', '--duration', '3', '--output', str(out), '--quiet']
+            '--controllers', 'boids:general', '--duration', '3', '--output', str(out),
+            '--quiet']
     assert experiment.main(argv) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (
         f'2 episodes; results in {out} (trials.csv, summary.json, generalization.png)')
