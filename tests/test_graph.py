@@ -17,6 +17,7 @@ from fault_flights import pgrep  # tests/fault_flights.py
 import numpy as np
 import pytest
 from sim_clock import SimClock  # tests/sim_clock.py
+import yaml
 
 
 GOAL = np.array([3.0, 3.0])
@@ -79,6 +80,26 @@ def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, co
     assert composed['episode_reward'] == inproc['episode_reward']
     np.testing.assert_array_equal(process_states['position'], composed_states['position'])
     assert processes['episode_reward'] == composed['episode_reward']
+
+
+@pytest.mark.parametrize('offset', [0, 1, 2])
+def test_default_gnn_flies_generated_scenarios_without_contact(tmp_path, offset):
+    """The default controller on procedural scenarios of the ``test`` seed range (no training
+    run or choice used these seeds), through the composed graph in lockstep."""
+    from swarm_sim.procedural import generate_scenario, seed_range
+
+    seed, = seed_range('test', 1, offset)
+    scenario = generate_scenario(seed)
+    path = tmp_path / 'scenario.yaml'
+    path.write_text(yaml.safe_dump(scenario.to_dict()))
+    result, summary, states = swarm_up(tmp_path / 'run', '--scenario', str(path), '--compose',
+                                       '--controller', 'gnn')
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert summary['completed'] and summary['late_inputs'] == 0
+    assert summary['collisions'] == 0, (seed, summary['per_drone'])
+    final = states['position'][-1, :, :2]
+    assert np.all(np.linalg.norm(final - scenario.goal, axis=1) <= scenario.goal_tolerance)
+    assert summary['drones_at_goal'] == scenario.n_drones
 
 
 def test_run_folder_has_the_documented_summary_keys(flights):

@@ -53,6 +53,11 @@ SHORTER = [
      ['--sigmas', '0.5', '--trials', '1', '--duration', '2']),
     (r'^ros2 run swarm_sim experiment scale\b',
      ['--trials', '1', '--drones', '5', '--scaled-drones', '5', '--duration', '2']),
+    (r'^ros2 run swarm_sim experiment generalization\b',
+     ['--episodes', '1', '--duration', '2', '--workers', '1']),
+    (r'^ros2 run swarm_gnn_controller dagger\b',
+     ['--rounds', '1', '--episodes-per-round', '1', '--duration', '2', '--epochs-per-round', '1',
+      '--workers', '1']),
     (r'^ros2 run boids_expert generate\b', ['--trajectories', '16']),
     (r'^ros2 run swarm_gnn_controller train_rl\b',
      ['--episodes', '2', '--pretrain-episodes', '2', '--n-envs', '2', '--eval-episodes', '1']),
@@ -162,8 +167,10 @@ class OdomProbe:
         rclpy.try_shutdown(context=self._context)
 
 
-#: The README first, then the docs pages with commands (docs/results.md holds the experiments).
-BLOCKS = readme_blocks() + readme_blocks(ROOT / 'docs' / 'results.md')
+#: The README first, then the docs pages with commands (docs/results.md holds the experiments,
+#: docs/generalization.md the generalization benchmark and the default model's training).
+BLOCKS = (readme_blocks() + readme_blocks(ROOT / 'docs' / 'results.md')
+          + readme_blocks(ROOT / 'docs' / 'generalization.md'))
 _RAN = set()   # commands run by an earlier block (./scripts/demo is in two)
 CASES = [pytest.param(kind, commands, id=f'block{index}-{kind.replace(" ", "-")}')
          for index, (kind, commands) in enumerate(BLOCKS)]

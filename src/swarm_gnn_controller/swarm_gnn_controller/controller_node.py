@@ -4,7 +4,7 @@ Builds the drone's graph from its own odom (perfect) and the relay's observed st
 runs one forward pass per controller tick and publishes ``cmd_vel`` = measured velocity +
 predicted velocity change (see :mod:`swarm_sim.controller_node` for topics and timing)::
 
-    ros2 run swarm_gnn_controller gnn_controller --ros-args -r __ns:=/drone0 -p model:=gnn_noise
+    ros2 run swarm_gnn_controller gnn_controller --ros-args -r __ns:=/drone0 -p model:=gnn_general
 
 Only the checkpoint is loaded: no training code is imported.
 """
@@ -23,7 +23,7 @@ class GnnControllerNode(ControllerNode):
 
     PARAMS = [
         *COMMON_PARAMS,
-        Param('model', 'gnn_noise', 'checkpoint: a shipped model name or a .pt file path'),
+        Param('model', 'gnn_general', 'checkpoint: a shipped model name or a .pt file path'),
         Param('max_delta_v', 0.0,
               'clip of the predicted velocity change per tick [m/s]; 0 disables', 0.0, 20.0),
     ]

@@ -52,7 +52,8 @@ class DaggerConfig:
     episodes_per_round: int = 96
     seed_offset: int = 0       # first seed: the train range's start + seed_offset
     duration_s: float = 0.0    # episode length [s]; 0: the scenario's
-    shield: bool = False       # fly (and label) with the safety shield, as --shield does
+    shield: bool = False       # fly with the safety shield after the learner, as --shield does
+    label_shield: bool = False  # label with the expert's command after the safety shield
     epochs_per_round: int = 4
     batch_size: int = 256
     lr: float = 3e-4
@@ -85,17 +86,37 @@ class LabellingPolicy:
     """Flies ``learner`` and records, per call, the inputs and the ``expert``'s command.
 
     It stands where the controller node's policy stands, so the learner sees exactly what it
-    would see in flight (filtered, and later shielded and clipped by the same code).
+    would see in flight (filtered, and later shielded and clipped by the same code). With
+    ``label_safety`` (:class:`swarm_sim.safety.SafetyParams`) the label is the expert's command
+    after the safety shield, so the learner learns to keep the shield's margins itself.
     """
 
-    def __init__(self, learner, expert):
+    def __init__(self, learner, expert, label_safety=None):
         self.learner = learner
         self.expert = expert
+        self.label_safety = label_safety
         self.samples = []
+
+    def _shielded(self, label, own, others, others_mask, obstacles, obstacle_radii):
+        from swarm_sim.safety import shield
+
+        out = np.array(label, dtype=float)
+        for b in range(len(own)):
+            seen = np.asarray(others[b])[np.asarray(others_mask[b], bool)]
+            position = np.zeros((len(seen) + 1, 3))
+            position[0, :2], position[1:, :2] = own[b][:2], seen[:, :2]
+            centres = np.zeros((len(obstacles[b]), 3))
+            centres[:, :2] = obstacles[b]
+            std = (np.zeros(len(position)), np.zeros(len(centres)))
+            out[b] = shield(out[b], 0, own[b], np.arange(len(position)), position, centres,
+                            obstacle_radii[b], std, self.label_safety)
+        return out
 
     def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):
         """Return the learner's command; keep the view and the expert's label."""
         label = self.expert.command(own, others, others_mask, goal, obstacles, obstacle_radii)
+        if self.label_safety is not None:
+            label = self._shielded(label, own, others, others_mask, obstacles, obstacle_radii)
         cmd = self.learner.command(own, others, others_mask, goal, obstacles, obstacle_radii)
         for b in range(len(own)):
             keep = np.asarray(others_mask[b], bool)
@@ -111,7 +132,8 @@ class LabellingPolicy:
 
 def fly_and_label(task):
     """Fly one episode with the learner at ``path``; return (samples, episode stats)."""
-    path, expert_name, seed, duration, shield, threads = task
+    path, expert_name, seed, duration, shield, threads = task[:6]
+    label_shield = len(task) > 6 and task[6]
     torch.set_num_threads(threads)
     from boids_expert.policy import make_policy
     from swarm_gnn_controller.policy import GnnPolicy
@@ -127,7 +149,8 @@ def fly_and_label(task):
     scenario = generate_scenario(seed)
     if duration:
         scenario = scenario.replace(duration_s=duration)
-    policy = LabellingPolicy(cache['learner'], cache['expert'])
+    policy = LabellingPolicy(cache['learner'], cache['expert'],
+                             SafetyParams() if label_shield else None)
     result = run_episode(scenario, policy, safety=SafetyParams() if shield else None)
     m = result.metrics
     stats = {'seed': seed, 'n_drones': scenario.n_drones,
@@ -199,7 +222,8 @@ def closed_loop_error(samples: list) -> float:
 # ----------------------------------------------------------------------------- loop
 
 def _fly_round(path, cfg: DaggerConfig, seeds: list, pool, bar=None):
-    tasks = [(str(path), cfg.expert, s, cfg.duration_s, cfg.shield, 1) for s in seeds]
+    tasks = [(str(path), cfg.expert, s, cfg.duration_s, cfg.shield, 1, cfg.label_shield)
+             for s in seeds]
     results = pool.imap_unordered(fly_and_label, tasks) if pool else map(fly_and_label, tasks)
     samples, stats = [], []
     for part, st in results:
@@ -327,7 +351,8 @@ def dagger(cfg: DaggerConfig) -> dict:
             pool.join()
     total = time.perf_counter() - t_start
     config = {**start.train_config, 'dagger': asdict(cfg)}
-    metrics = {**start.metrics, 'dagger_rounds': history, 'dagger_time_s': total}
+    # The imitation stage's metrics (its test split, its curves) describe the starting model.
+    metrics = {'imitation': start.metrics, 'dagger_rounds': history, 'dagger_time_s': total}
     save_checkpoint(out, dyn, start.dt, train_config=config, metrics=metrics, data=start.data)
     report = {'checkpoint': str(out), 'started_from': start.source, 'config': asdict(cfg),
               'rounds': history, 'labels': len(views), 'total_time_s': total}
@@ -375,6 +400,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--epochs-per-round', type=int, default=None)
     p.add_argument('--duration', dest='duration_s', type=float, default=None,
                    help="episode length [s] (default: the scenario's 15 s)")
+    p.add_argument('--shield', action='store_true', default=None,
+                   help='fly with the safety shield after the learner')
+    p.add_argument('--label-shield', action='store_true', default=None,
+                   help="label with the expert's command after the safety shield, so the "
+                        'learner learns to keep its margins')
     p.add_argument('--workers', type=int, default=None, help='processes flying episodes')
     p.add_argument('--threads', type=int, default=None, help='torch threads for training')
     p.add_argument('--seed', type=int, default=None)

@@ -79,8 +79,7 @@ class GnnDynamics(nn.Module):
                  for k in self.model_config.kinds}
         out = self.delta_norm.inverse(self.net(x, edges))
         if graph.frame is not None:   # predicted in each receiver's goal frame
-            out = torch.cat([from_frame(part, graph.frame) for part in out.split(2, dim=-1)],
-                            dim=-1)
+            out = from_frame(out.unflatten(-1, (-1, 2)), graph.frame).flatten(-2)
         if self.features.output == 'delta_state':
             return out
         v = graph.states[..., self.features.dim:]
@@ -128,8 +127,7 @@ class GnnDynamics(nn.Module):
         if self.features.output == 'delta_velocity':
             delta = delta[..., self.features.dim:]
         if graph.frame is not None:   # the network predicts in each receiver's goal frame
-            delta = torch.cat([to_frame(part, graph.frame) for part in delta.split(2, dim=-1)],
-                              dim=-1)
+            delta = to_frame(delta.unflatten(-1, (-1, 2)), graph.frame).flatten(-2)
         self.delta_norm.fit(delta, boid_mask)
 
     def normalization_stats(self) -> dict:

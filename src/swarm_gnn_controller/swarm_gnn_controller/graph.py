@@ -121,8 +121,8 @@ class EdgeSet(NamedTuple):
 class Graph(NamedTuple):
     """Receiver states (B, N, 2d), features (B, N, F_node), mask (B, N), one EdgeSet per kind.
 
-    ``frame`` (B, N, 2) is each receiver's goal direction when the features are in the goal
-    frame (:func:`to_frame`, :func:`from_frame`), else None.
+    ``frame`` (B, N, 2, 2) is each receiver's goal frame when the features are in it
+    (:func:`goal_frame`, :func:`to_frame`, :func:`from_frame`), else None.
     """
 
     states: torch.Tensor
@@ -133,26 +133,28 @@ class Graph(NamedTuple):
 
 
 def to_frame(vec: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
-    """Rotate planar vectors (..., 2) into the frames (..., 2) whose x axis is ``frame``."""
-    c, s = frame[..., 0:1], frame[..., 1:2]
-    x, y = vec[..., 0:1], vec[..., 1:2]
-    return torch.cat([c * x + s * y, c * y - s * x], dim=-1)
+    """Rotate planar vectors (B, N, K, 2) into each receiver's frame (B, N, 2, 2)."""
+    return torch.matmul(vec, frame)
 
 
 def from_frame(vec: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
-    """Rotate planar vectors (..., 2) given in the frames ``frame`` back into the world."""
-    c, s = frame[..., 0:1], frame[..., 1:2]
-    x, y = vec[..., 0:1], vec[..., 1:2]
-    return torch.cat([c * x - s * y, s * x + c * y], dim=-1)
+    """Rotate planar vectors (B, N, K, 2) given in each receiver's frame back into the world."""
+    return torch.matmul(vec, frame.transpose(-1, -2))
 
 
 def goal_frame(recv_pos: torch.Tensor, goal_pos: torch.Tensor) -> torch.Tensor:
-    """Return unit vectors (..., 2) from receivers to the goal (+x where they coincide)."""
+    """Return the frames (B, N, 2, 2) of receivers (B, N, 2) seeing the goal at (B, N or 1, 2).
+
+    A frame's x axis points from the receiver to the goal (the world's +x where the two
+    coincide); row vectors times the frame are in it (:func:`to_frame`).
+    """
     rel = goal_pos - recv_pos
     dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
     x_axis = torch.zeros_like(rel)
     x_axis[..., 0] = 1.0
-    return torch.where(dist > _EPS, rel / dist.clamp_min(_EPS), x_axis)
+    unit = torch.where(dist > _EPS, rel / dist.clamp_min(_EPS), x_axis)
+    c, s = unit[..., 0], unit[..., 1]
+    return torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
 
 
 def _relative(recv_pos: torch.Tensor, send_pos: torch.Tensor):
@@ -172,6 +174,7 @@ def _edge_sets(
     world: World,
     goal_pos: torch.Tensor,
     obstacle_pos: torch.Tensor,
+    frame: Optional[torch.Tensor] = None,
 ) -> dict:
     """Build the three edge sets.
 
@@ -184,14 +187,14 @@ def _edge_sets(
         world: static entities (radii and masks are used from here).
         goal_pos: (B, N or 1, 1, d) goal position as seen by each receiver.
         obstacle_pos: (B, N or 1, M, d) obstacle centres as seen by each receiver.
+        frame: (B, N, 2, 2) each receiver's goal frame, or None for world-frame features.
 
     """
     d = cfg.dim
     rp = recv[..., None, :d]  # (B, N, 1, d)
     rv = recv[..., None, d:]
     rmask = recv_mask[:, :, None]
-    if cfg.frame == 'goal':   # every vector in the receiver's goal frame
-        frame = goal_frame(rp, goal_pos)  # (B, N, 1, 2)
+    if frame is not None:   # every vector in the receiver's goal frame (B, N, 2, 2)
         rp, rv = torch.zeros_like(rp), to_frame(rv, frame)
         goal_pos = to_frame(goal_pos - recv[..., None, :d], frame)
         obstacle_pos = to_frame(obstacle_pos - recv[..., None, :d], frame)
@@ -275,8 +278,7 @@ def build_swarm_graph(
         senders = boids[:, None]
         goal = world.goal[:, None, None]
         obst = world.obstacles[:, None]
-    edges = _edge_sets(cfg, boids, boid_mask, senders, sender_mask, world, goal, obst)
-    return _graph(cfg, boids, boid_mask, edges, goal)
+    return _graph(cfg, boids, boid_mask, senders, sender_mask, world, goal, obst)
 
 
 def build_local_graph(
@@ -302,17 +304,19 @@ def build_local_graph(
     """
     recv = own[:, None]
     recv_mask = torch.ones(own.shape[0], 1, dtype=torch.bool, device=own.device)
-    goal = world.goal[:, None, None]
-    edges = _edge_sets(cfg, recv, recv_mask, others[:, None], others_mask[:, None], world, goal,
-                       world.obstacles[:, None])
-    return _graph(cfg, recv, recv_mask, edges, goal)
+    return _graph(cfg, recv, recv_mask, others[:, None], others_mask[:, None], world,
+                  world.goal[:, None, None], world.obstacles[:, None])
 
 
-def _graph(cfg: FeatureConfig, recv: torch.Tensor, recv_mask: torch.Tensor, edges: dict,
-           goal_pos: torch.Tensor) -> Graph:
-    """Return the Graph of receivers ``recv`` (B, N, 2d) seeing the goal at (B, N or 1, 1, d)."""
+def _graph(cfg: FeatureConfig, recv: torch.Tensor, recv_mask: torch.Tensor,
+           boid_senders: torch.Tensor, boid_sender_mask: torch.Tensor, world: World,
+           goal_pos: torch.Tensor, obstacle_pos: torch.Tensor) -> Graph:
+    """Return the Graph of receivers ``recv`` (B, N, 2d); arguments as for :func:`_edge_sets`."""
     d = cfg.dim
-    if cfg.frame != 'goal':
+    frame = goal_frame(recv[..., :d], goal_pos[:, :, 0]) if cfg.frame == 'goal' else None
+    edges = _edge_sets(cfg, recv, recv_mask, boid_senders, boid_sender_mask, world, goal_pos,
+                       obstacle_pos, frame)
+    if frame is None:
         return Graph(recv, recv[..., d:], recv_mask, edges)
-    frame = goal_frame(recv[..., :d], goal_pos[:, :, 0])
-    return Graph(recv, to_frame(recv[..., d:], frame), recv_mask, edges, frame)
+    nodes = to_frame(recv[..., None, d:], frame)[..., 0, :]
+    return Graph(recv, nodes, recv_mask, edges, frame)

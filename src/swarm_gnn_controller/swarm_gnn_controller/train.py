@@ -350,6 +350,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='perception noise on the inputs [m, m/s] (thesis: 0.1)')
     p.add_argument('--curriculum', type=parse_curriculum, default=None,
                    help="stages 'horizon:epochs,...' (default Table 3.1: 1:80,2:40,...,1:160)")
+    p.add_argument('--frame', choices=['world', 'goal'], default=None,
+                   help="feature frame: world (the thesis's) or goal (rotation-equivariant)")
     p.add_argument('--windows-per-trajectory', type=int, default=None)
     p.add_argument('--batch-size', type=int, default=None)
     p.add_argument('--lr', type=float, default=None)

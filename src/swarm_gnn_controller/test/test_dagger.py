@@ -88,3 +88,24 @@ def test_bad_configs_are_refused_with_one_line(capsys):
     assert 'rounds must be >= 1' in capsys.readouterr().err
     assert dagger.main(['--model', 'no_such_model', '--out', '/tmp/x.pt']) == 1
     assert "checkpoint 'no_such_model' not found" in capsys.readouterr().err
+
+
+def test_shielded_labels_keep_the_shields_margin():
+    from swarm_sim.safety import SafetyParams, shield
+
+    expert = make_policy('scaled')
+    # A drone flying at a neighbour 0.3 m ahead (inside the shield's 0.25 m margin + room).
+    own = np.array([[0.0, 0.0, 0.8, 0.0]])
+    others = np.array([[[0.3, 0.0, 0.0, 0.0]]])
+    args = (own, others, np.ones((1, 1), bool), np.array([[5.0, 0.0]]), np.zeros((1, 0, 2)),
+            np.zeros((1, 0)))
+    bare = dagger.LabellingPolicy(expert, expert)
+    shielded = dagger.LabellingPolicy(expert, expert, label_safety=SafetyParams())
+    bare.command(*args)
+    shielded.command(*args)
+    label_bare, label_shielded = bare.samples[0][5], shielded.samples[0][5]
+    expected = shield(label_bare, 0, own[0], np.arange(2),
+                      np.array([[0.0, 0.0, 0.5], [0.3, 0.0, 0.5]]), np.zeros((0, 3)),
+                      np.zeros(0), (np.zeros(2), np.zeros(0)), SafetyParams())
+    np.testing.assert_allclose(label_shielded, expected, rtol=1e-6)
+    assert label_shielded[0] < label_bare[0]   # less closing speed towards the neighbour

@@ -166,7 +166,7 @@ def test_goal_frame_on_the_goal_falls_back_to_the_world_x_axis():
     world = World(torch.tensor([[1.0, 2.0]]), torch.zeros(1, 0, 2), torch.zeros(1, 0),
                   torch.zeros(1, 0, dtype=torch.bool))
     g = build_swarm_graph(cfg, boids, torch.ones(1, 1, dtype=torch.bool), world)
-    assert g.frame[0, 0].tolist() == [1.0, 0.0]
+    assert g.frame[0, 0].tolist() == [[1.0, 0.0], [0.0, 1.0]]
     assert torch.isfinite(g.edges['goal'].features).all()
 
 

@@ -49,7 +49,7 @@ _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
 
 
 #: The GNN that ``generalization`` flies by default, beside the anchor.
-DEFAULT_GNN = 'gnn_noise'
+DEFAULT_GNN = 'gnn_general'
 #: The expert every ``generalization`` run flies: the Boids rules the default GNN imitates
 #: (boids_expert's ``general`` preset, the ``scaled`` rules with the benchmark's sampling).
 ANCHOR = 'boids:general'

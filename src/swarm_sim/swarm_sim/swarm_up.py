@@ -66,7 +66,7 @@ def build_parser():
     parser.add_argument('--controller', choices=sorted(CONTROLLERS), default='gnn',
                         help='controller on every drone')
     parser.add_argument('--model', default=None,
-                        help='GNN checkpoint (name or path; default gnn_noise) or Boids preset '
+                        help='GNN checkpoint (name or path; default gnn_general) or Boids preset '
                              '(default: default)')
     parser.add_argument('--noise', type=float, default=0.0,
                         help='Gaussian sigma on what each drone perceives of the others, the '
