@@ -292,3 +292,12 @@ def test_ctrl_c_stops_the_swarm_and_keeps_a_complete_run_folder(tmp_path, sig):
     with open(out / 'recording.mcap', 'rb') as stream:   # complete: it has its summary
         assert make_reader(stream).get_summary().statistics.message_count > 100
     assert not list(out.glob('.*.part'))
+
+
+@pytest.mark.parametrize('args, shielded', [
+    (['--controller', 'gnn'], True), (['--controller', 'gnn', '--no-shield'], False),
+    (['--controller', 'boids'], False), (['--controller', 'boids', '--shield'], True)])
+def test_the_gnn_flies_shielded_by_default(tmp_path, args, shielded):
+    result, summary, _ = swarm_up(tmp_path, '--transport', 'inproc', '--duration', '1', *args)
+    assert result.returncode == 0, result.stderr
+    assert summary['shield'] is shielded

@@ -6,8 +6,12 @@ predicted velocity change (see :mod:`swarm_sim.controller_node` for topics and t
 
     ros2 run swarm_gnn_controller gnn_controller --ros-args -r __ns:=/drone0 -p model:=gnn_general
 
-Only the checkpoint is loaded: no training code is imported.
+Only the checkpoint is loaded: no training code is imported. The safety shield is on by
+default (``safety_distance`` 0.25 m), as the default model was benchmarked; ``-p
+safety_distance:=0.0`` flies the bare policy.
 """
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -16,13 +20,25 @@ from swarm_gnn_controller.policy import GnnPolicy
 from swarm_sim.controller_node import COMMON_PARAMS, ControllerNode
 from swarm_sim.node_main import run_node
 from swarm_sim.params import ConfigError, Param
+from swarm_sim.safety import SafetyParams
+
+
+def _shield_on(param):
+    """Return ``param``, or the shield's margin with the shield's default when it is that."""
+    if param.name != 'safety_distance':
+        return param
+    return replace(param, default=SafetyParams.distance, description=(
+        "safety shield (swarm_sim.safety): margin kept from the other drones' estimated "
+        'centres [m], widened by safety_sigmas standard deviations of the estimates; on by '
+        'default for the GNN, as gnn_general was benchmarked (docs/generalization.md); 0: no '
+        'shield'))
 
 
 class GnnControllerNode(ControllerNode):
     """Per-drone GNN controller: own odom + observed swarm and world -> cmd_vel."""
 
     PARAMS = [
-        *COMMON_PARAMS,
+        *map(_shield_on, COMMON_PARAMS),
         Param('model', 'gnn_general', 'checkpoint: a shipped model name or a .pt file path'),
         Param('max_delta_v', 0.0,
               'clip of the predicted velocity change per tick [m/s]; 0 disables', 0.0, 20.0),

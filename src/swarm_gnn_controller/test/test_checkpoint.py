@@ -93,3 +93,20 @@ def test_shipped_models_load_by_name(name):
     assert ckpt.dt == pytest.approx(0.2)
     assert ckpt.metrics['test_split']['normalized_error']['1'] < BOUND[name]
     assert os.path.getsize(ckpt.source) < 1_000_000
+
+
+def test_default_model_predicts_held_out_general_demonstrations(tmp_path):
+    """gnn_general's single-step normalised error on demonstrations of its expert drawn with a
+    seed no training used (the issue's bound: 0.03), from every direction, 0-3 obstacles."""
+    from boids_expert import dataset
+    from boids_expert.generate import generate, load_config, preset_path
+    from swarm_gnn_controller.data import load_npz, persistence_mse
+    from swarm_gnn_controller.evaluate import rollout_error
+
+    path = tmp_path / 'heldout.npz'
+    dataset.save(path, generate(128, 30, 20_261_218, load_config(preset_path('general'))))
+    data = load_npz(str(path))
+    dyn = load_checkpoint('gnn_general').dynamics
+    assert dyn.features.frame == 'goal'
+    error = rollout_error(dyn, data, 1) / persistence_mse(data)
+    assert error <= 0.03, error

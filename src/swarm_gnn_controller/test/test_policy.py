@@ -63,7 +63,7 @@ def test_missing_model_raises_checkpoint_error():
         GnnPolicy.from_checkpoint('gnn_does_not_exist')
 
 
-@pytest.mark.parametrize('name', ['gnn_clean', 'gnn_noise', 'gnn_scaled'])
+@pytest.mark.parametrize('name', ['gnn_clean', 'gnn_noise', 'gnn_scaled', 'gnn_general'])
 def test_shipped_policy_heads_for_the_goal(name):
     # Thesis scenario: drones at (-1, y), goal (3, 3), obstacle (1.5, 1.5) r 0.5. A drone at
     # rest accelerates towards the goal, and still does when the goal is 30 m away.
@@ -80,3 +80,29 @@ def test_shipped_policy_heads_for_the_goal(name):
                                         * np.linalg.norm(to_goal, axis=1))
         assert cos.mean() > 0.8, (name, goal, cmd)
         assert np.all(np.linalg.norm(cmd, axis=1) < 1.5)
+
+
+def test_default_policy_command_rotates_with_the_scene():
+    """gnn_general as the controller node calls it (float32, NumPy in and out): turning the
+    whole scene about any point turns every drone's command, to float precision."""
+    policy = GnnPolicy.from_checkpoint('gnn_general')
+    rng = np.random.default_rng(7)
+    own = np.concatenate([rng.uniform(-2, 2, (6, 2)), rng.uniform(-0.5, 0.5, (6, 2))], 1)
+    others = np.concatenate([rng.uniform(-2, 2, (6, 5, 2)), rng.uniform(-0.5, 0.5, (6, 5, 2))],
+                            -1)
+    goal, obstacles = rng.uniform(2, 4, (6, 2)), rng.uniform(-1, 2, (6, 2, 2))
+    radii, mask = rng.uniform(0.3, 0.6, (6, 2)), np.ones((6, 5), bool)
+    reference = policy.command(own, others, mask, goal, obstacles, radii)
+    for angle in (0.7, 2.9, -2.2):
+        c, s = np.cos(angle), np.sin(angle)
+        turn = np.array([[c, -s], [s, c]])
+        about = np.array([0.4, -1.1])
+
+        def point(p, turn=turn, about=about):
+            return (p - about) @ turn.T + about
+
+        turned_own = np.concatenate([point(own[:, :2]), own[:, 2:] @ turn.T], 1)
+        turned_others = np.concatenate([point(others[..., :2]), others[..., 2:] @ turn.T], -1)
+        cmd = policy.command(turned_own, turned_others, mask, point(goal), point(obstacles),
+                             radii)
+        np.testing.assert_allclose(cmd, reference @ turn.T, atol=2e-5)

@@ -48,7 +48,8 @@ _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
 
 
-#: The GNN that ``generalization`` flies by default, beside the anchor.
+#: The GNN that ``generalization`` flies by default (shielded, as swarm_up flies it, and bare),
+#: beside the anchor.
 DEFAULT_GNN = 'gnn_general'
 #: The expert every ``generalization`` run flies: the Boids rules the default GNN imitates
 #: (boids_expert's ``general`` preset, the ``scaled`` rules with the benchmark's sampling).
@@ -267,8 +268,7 @@ def _swarm_up(task, run_dir, scenario_file, controller, model, sigma, seed, n_dr
                 str(seed), '--output', str(run_dir)]
     if filtered:
         command += ['--filter-sigma', repr(sigma)]
-    if shielded:
-        command += ['--shield']
+    command += ['--shield' if shielded else '--no-shield']   # the suffix decides, not the default
     if duration:
         command += ['--duration', repr(duration)]
     result = subprocess.run(command, capture_output=True, text=True, timeout=1800)
@@ -683,7 +683,8 @@ def build_parser():
     general.add_argument('--sigma', type=float, default=0.0,
                          help='test noise sigma (+kf filters assume it)')
     general.add_argument('--controllers', nargs='+', type=controller_spec,
-                         default=[controller_spec(c) for c in (DEFAULT_GNN, ANCHOR)],
+                         default=[controller_spec(c) for c in
+                                  (DEFAULT_GNN + SHIELDED, DEFAULT_GNN, ANCHOR)],
                          help='boids, boids:PRESET, gnn_NAME or gnn:PATH, with +kf and/or '
                               f'+shield as for noise-sweep; {ANCHOR} is always flown as the '
                               'anchor (added if not given)')

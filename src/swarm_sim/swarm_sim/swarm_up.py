@@ -74,10 +74,12 @@ def build_parser():
     parser.add_argument('--filter-sigma', type=float, default=0.0, metavar='SIGMA',
                         help='Kalman-filter what each controller perceives, assuming this noise '
                              'sigma (swarm_sim.perception; e.g. the --noise value); 0: no filter')
-    parser.add_argument('--shield', action='store_true',
+    parser.add_argument('--shield', action=argparse.BooleanOptionalAction, default=None,
                         help="check every controller's command with the safety shield "
                              '(swarm_sim.safety): keep a margin from the perceived drones and '
-                             'obstacles that grows with the uncertainty of --filter-sigma')
+                             'obstacles that grows with the uncertainty of --filter-sigma; '
+                             'default: on for the GNN (as gnn_general was benchmarked), off for '
+                             'the Boids expert')
     parser.add_argument('--dropout', type=float, default=0.0,
                         help="probability that a relay does not refresh a drone's observation "
                              '(it keeps the last one, as a lossy radio would)')
@@ -540,6 +542,8 @@ class _Progress:
 def main(argv=None):
     """Entry point of ``ros2 run swarm_sim swarm_up``; returns the exit status."""
     args = build_parser().parse_args(argv)
+    if args.shield is None:   # the GNN flies shielded, as gnn_general was benchmarked
+        args.shield = args.controller == 'gnn'
     try:
         scenario_file, scenario, model, policy = _check_args(args)
         reward = RewardParams.from_yaml(reward_config_path())

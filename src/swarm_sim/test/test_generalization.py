@@ -99,7 +99,8 @@ def test_time_to_goal_is_the_last_arrival_and_only_when_all_arrived():
 def test_boids_is_always_the_anchor():
     parser = experiment.build_parser()
     args = parser.parse_args(['generalization'])
-    assert args.controllers == [experiment.controller_spec(experiment.DEFAULT_GNN),
+    assert args.controllers == [experiment.controller_spec(experiment.DEFAULT_GNN + '+shield'),
+                                experiment.controller_spec(experiment.DEFAULT_GNN),
                                 ('boids', 'general')]
     assert args.seeds == 'heldout' and args.episodes == 200 and args.sigma == 0.0
 
