@@ -96,15 +96,16 @@ def test_shipped_models_load_by_name(name):
 
 
 def test_default_model_predicts_held_out_general_demonstrations(tmp_path):
-    """gnn_general's single-step normalised error on demonstrations of its expert drawn with a
-    seed no training used (the issue's bound: 0.03), from every direction, 0-3 obstacles."""
+    """gnn_general's single-step normalised error on 12 s demonstrations of its expert drawn
+    with a seed no training used (the issue's bound: 0.03; the 512-trajectory held-out set of
+    models/README.md gives 0.0196), from every direction, with 0-3 obstacles."""
     from boids_expert import dataset
     from boids_expert.generate import generate, load_config, preset_path
     from swarm_gnn_controller.data import load_npz, persistence_mse
     from swarm_gnn_controller.evaluate import rollout_error
 
     path = tmp_path / 'heldout.npz'
-    dataset.save(path, generate(128, 30, 20_261_218, load_config(preset_path('general'))))
+    dataset.save(path, generate(128, 60, 20_261_218, load_config(preset_path('general'))))
     data = load_npz(str(path))
     dyn = load_checkpoint('gnn_general').dynamics
     assert dyn.features.frame == 'goal'

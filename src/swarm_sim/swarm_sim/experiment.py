@@ -409,7 +409,10 @@ def aggregate(rows, group_by):
 
 
 def _label(controller, model):
+    """Return the name a controller goes by in plots: a model given as a file by its stem."""
     kind, filtered, shielded = split_suffixes(controller)
+    if kind == 'gnn' and model.endswith('.pt'):
+        model = Path(model).stem
     label = 'boids' if kind == 'boids' and model == 'default' else \
         (model if kind == 'gnn' else f'boids:{model}')
     return label + suffixes(filtered, shielded)
@@ -543,23 +546,20 @@ def plot_generalization(path, stats, title):
     bars.set_ylabel('share of episodes (95 % Wilson CI)')
     bars.grid(axis='y', alpha=0.3)
     bars.legend(fontsize=8, loc='upper center', ncol=2)
-    colors = plt.rcParams['axes.prop_cycle'].by_key()['color']
-    styles = (('contact_free', 'contact-free', '-o'), ('all_at_goal', 'all at goal', '--s'))
-    offsets = 0.05 * (np.arange(2 * len(stats)) - (2 * len(stats) - 1) / 2)
-    for i, s in enumerate(stats):
+    colors = plt.cm.tab10(np.arange(len(stats)) % 10)
+    offsets = 0.06 * (np.arange(len(stats)) - (len(stats) - 1) / 2)
+    for i, s in enumerate(stats):   # contact-free only: the bars have both shares overall
         counts = np.array(sorted(int(k) for k in s['by_obstacles']))
-        for j, (metric, name, style) in enumerate(styles):
-            value, low, high = np.array([_interval(s['by_obstacles'][str(k)][metric])
-                                         for k in counts]).T.reshape(3, -1)
-            lines.errorbar(counts + offsets[2 * i + j], value, yerr=[low, high], fmt=style,
-                           ms=4, capsize=2, color=colors[i % len(colors)],
-                           label=f'{s["label"]}: {name}')
+        value, low, high = np.array([_interval(s['by_obstacles'][str(k)]['contact_free'])
+                                     for k in counts]).T.reshape(3, -1)
+        lines.errorbar(counts + offsets[i], value, yerr=[low, high], fmt='-o', ms=4,
+                       capsize=2, color=colors[i], label=s['label'])
         lines.set_xticks(counts)
     lines.set_xlabel('obstacles in the scenario')
-    lines.set_ylabel('share of episodes (95 % Wilson CI)')
-    lines.set_ylim(0.0, 1.2)
+    lines.set_ylabel('contact-free share (95 % Wilson CI)')
+    lines.set_ylim(0.0, 1.25)
     lines.grid(alpha=0.3)
-    lines.legend(fontsize=7, loc='upper center', ncol=2)
+    lines.legend(fontsize=7, loc='upper center', ncol=3)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, format='png')

@@ -7,11 +7,12 @@
   whose centre starts 4 to 6 m away, in random cells of a 0.5 m grid (jittered, never closer
   than 0.3 m, the grid turned by a random angle), the formation the Boids demonstrations use;
 * 0 to 3 obstacles, spheres (centred at the flight altitude) and cylinders (standing on the
-  ground, taller than the flight altitude), radius 0.25 to 0.6 m, placed 30-75 % of the way
-  from the swarm to the goal and up to 1.5 m to either side of the direct path. Obstacles keep
+  ground, taller than the flight altitude), radius 0.25 to 0.6 m, placed 20-80 % of the way
+  from the swarm to the goal and up to 3 m to either side of the direct path. Obstacles keep
   1 m from every start position, 0.5 m from the goal's tolerance circle and 1.5 m from each
-  other, so every scenario has a way through and room to settle at the goal (a draw that
-  breaks this is drawn again from the same generator).
+  other, so every scenario has a way through and room to settle at the goal (an obstacle that
+  breaks this is drawn again from the same generator, and left out if it finds no place:
+  of 200 held-out scenarios, 60 have no obstacle, 42 one, 50 two and 48 three).
 
 The goal tolerance is the thesis's 0.75 m for N <= 5; beyond, ``goal_tolerance(N)`` keeps the
 area per drone of five drones in 0.75 m (0.353 m^2), ``0.75 sqrt(N / 5)``: a swarm of N drones
@@ -45,8 +46,8 @@ FORMATION_SPACING = 0.5          # [m] grid pitch of the start formation
 FORMATION_MIN_GAP = 0.3          # [m]
 MAX_OBSTACLES = 3
 OBSTACLE_RADIUS = (0.25, 0.6)    # [m]
-OBSTACLE_FRACTION = (0.3, 0.75)  # [-] of the way from swarm centre to goal
-OBSTACLE_OFFSET = 1.5            # [m] to either side of the direct path
+OBSTACLE_FRACTION = (0.2, 0.8)   # [-] of the way from swarm centre to goal
+OBSTACLE_OFFSET = 3.0            # [m] to either side of the direct path
 CLEARANCE_START = 1.0            # [m] obstacle surface to any start position
 CLEARANCE_GOAL = 0.5             # [m] obstacle surface to the goal tolerance circle
 CLEARANCE_OBSTACLES = 1.5        # [m] between obstacle surfaces (3 comfort distances)
@@ -91,21 +92,26 @@ def _formation(rng, n):
 
 
 def _draw_obstacles(rng, count, centre, goal, starts, tolerance):
-    """Return ``count`` (xy, radius) pairs that keep the clearances, or None if a draw fails."""
+    """Return up to ``count`` (xy, radius) pairs that keep the clearances.
+
+    Obstacles are placed one after the other, each drawn again (up to ``_TRIES`` times) until it
+    keeps its clearances from the starts, the goal and the obstacles placed before it; one that
+    finds no place is left out.
+    """
     towards = (goal - centre) / np.linalg.norm(goal - centre)
     side = np.array([-towards[1], towards[0]])
     placed = []
     for _ in range(count):
-        radius = rng.uniform(*OBSTACLE_RADIUS)
-        xy = (centre + rng.uniform(*OBSTACLE_FRACTION) * (goal - centre)
-              + rng.uniform(-OBSTACLE_OFFSET, OBSTACLE_OFFSET) * side)
-        if np.min(np.linalg.norm(starts - xy, axis=1)) < radius + CLEARANCE_START:
-            return None
-        if np.linalg.norm(goal - xy) < radius + tolerance + CLEARANCE_GOAL:
-            return None
-        if any(np.linalg.norm(xy - p) < radius + r + CLEARANCE_OBSTACLES for p, r in placed):
-            return None
-        placed.append((xy, radius))
+        for _ in range(_TRIES):
+            radius = rng.uniform(*OBSTACLE_RADIUS)
+            xy = (centre + rng.uniform(*OBSTACLE_FRACTION) * (goal - centre)
+                  + rng.uniform(-OBSTACLE_OFFSET, OBSTACLE_OFFSET) * side)
+            if (np.min(np.linalg.norm(starts - xy, axis=1)) >= radius + CLEARANCE_START
+                    and np.linalg.norm(goal - xy) >= radius + tolerance + CLEARANCE_GOAL
+                    and all(np.linalg.norm(xy - p) >= radius + r + CLEARANCE_OBSTACLES
+                            for p, r in placed)):
+                placed.append((xy, radius))
+                break
     return placed
 
 
@@ -122,12 +128,7 @@ def generate_scenario(seed: int, n_drones=None) -> Scenario:
     starts = centre + _formation(rng, n)
     tolerance = goal_tolerance(n)
     count = int(rng.integers(0, MAX_OBSTACLES + 1))
-    for _ in range(_TRIES):
-        placed = _draw_obstacles(rng, count, centre, goal, starts, tolerance)
-        if placed is not None:
-            break
-    else:  # pragma: no cover - the clearances leave ample room; fewer obstacles then
-        placed = []
+    placed = _draw_obstacles(rng, count, centre, goal, starts, tolerance)
     obstacles = []
     for xy, radius in placed:
         if rng.random() < 0.5:
