@@ -166,6 +166,12 @@ def fly(ros_context, executor, scenario, n, with_garbage):
         assert spin_until(executor, step, timeout_s=180.0)
         assert spin_until(executor, lambda: all(r.done() for r in replies), timeout_s=10.0)
         assert all(not r.result().success for r in replies)   # a bad reset changes nothing
+    except BaseException:   # the caller gets no nodes to destroy: a latched world left
+        for node in nodes.values():   # behind would reach the next test in this domain
+            executor.remove_node(node)
+            node.destroy_node()
+        nodes = {}
+        raise
     finally:
         for node in (*nodes.values(), probe):
             executor.remove_node(node)
