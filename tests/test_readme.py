@@ -193,7 +193,7 @@ def test_readme_block_runs_as_written(kind, commands, tmp_path):
         pytest.skip(f'nothing to run here: {skipped}')
     if kind == 'commands':
         for command in commands:
-            if command in _RAN:
+            if command in _RAN and not command.startswith('mkdir '):   # folders: per block
                 print(f'ran above: {command}')
                 continue
             _RAN.add(command)
