@@ -132,8 +132,7 @@ class LabellingPolicy:
 
 def fly_and_label(task):
     """Fly one episode with the learner at ``path``; return (samples, episode stats)."""
-    path, expert_name, seed, duration, shield, threads = task[:6]
-    label_shield = len(task) > 6 and task[6]
+    path, expert_name, seed, duration, shield, threads, label_shield = task
     torch.set_num_threads(threads)
     from boids_expert.policy import make_policy
     from swarm_gnn_controller.policy import GnnPolicy
