@@ -47,7 +47,10 @@ EXCLUDED = {
 #: (argparse takes the last value of an option given twice).
 SHORTER = [
     (r'^\./scripts/demo\b', ['--duration', '2']),
-    (r'^ros2 run swarm_sim swarm_up\b.*--duration 60\b', ['--duration', '8']),
+    # The live block's flight must outlast its two `inject` calls: at 8 s, in CI on a loaded
+    # 2-core machine, the flight began 14 s after launch and had ended before the second
+    # inject reached the third relay (one reply was lost and waited for; inject now asks again).
+    (r'^ros2 run swarm_sim swarm_up\b.*--duration 60\b', ['--duration', '15']),
     (r'^ros2 run swarm_sim swarm_up\b', ['--duration', '2']),
     (r'^ros2 run swarm_sim experiment noise-sweep\b',
      ['--sigmas', '0.5', '--trials', '1', '--duration', '2']),

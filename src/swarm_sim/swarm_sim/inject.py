@@ -107,7 +107,16 @@ def _relays_present(node):
 
 
 def _set(node, target, parameters, changes, timeout):
-    """Set ``parameters`` on the relay ``target``; print the outcome; return whether it took."""
+    """Set ``parameters`` on the relay ``target``; print the outcome; return whether it took.
+
+    The request is sent again while no reply has come (after 2 s, then 4, then 8 s, until
+    ``timeout``): with Fast DDS a reply can be lost when the relay's parameter service answers
+    before it has discovered this client's reply reader (ros2/rmw_fastrtps#390 waits for it
+    only briefly), which on a loaded machine happened to one relay in a README run and left the
+    request unanswered. Setting the same values twice is harmless; the first reply counts.
+    """
+    import time
+
     import rclpy
     from rclpy.parameter_client import AsyncParameterClient
 
@@ -116,12 +125,20 @@ def _set(node, target, parameters, changes, timeout):
         print(f'error: {target} does not answer (is the swarm up, in this '
               f'ROS_DOMAIN_ID={_domain()}?)', file=sys.stderr)
         return False
-    future = client.set_parameters(parameters)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
-        print(f'error: {target} did not reply within {timeout:g} s', file=sys.stderr)
+    deadline = time.monotonic() + timeout
+    futures, wait = [], 2.0
+    while not any(f.done() for f in futures) and time.monotonic() < deadline:
+        futures.append(client.set_parameters(parameters))
+        resend_at = min(deadline, time.monotonic() + wait)
+        wait = min(2 * wait, 8.0)
+        while not any(f.done() for f in futures) and time.monotonic() < resend_at:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    answered = [f for f in futures if f.done()]
+    if not answered:
+        print(f'error: {target} did not reply within {timeout:g} s ({len(futures)} requests '
+              'sent)', file=sys.stderr)
         return False
-    refused = [r.reason for r in future.result().results if not r.successful]
+    refused = [r.reason for r in answered[0].result().results if not r.successful]
     if refused:
         print(f'error: {target} refused: {"; ".join(refused)}', file=sys.stderr)
         return False
