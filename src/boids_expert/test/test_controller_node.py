@@ -42,7 +42,8 @@ def test_with_safety_distance_the_command_is_shielded_from_a_close_neighbour(ros
     world = inputs['obstacles'][0], inputs['obstacle_radii'][0]
     expected = shield(policy, 1, inputs['own'][0], np.arange(3), POS,
                       np.c_[world[0], np.zeros(len(world[1]))], world[1],
-                      (np.zeros(3), np.zeros(len(world[1]))), SafetyParams(distance=0.45))
+                      (np.zeros(3), np.zeros(len(world[1]))), SafetyParams(distance=0.45),
+                      others_velocity=VEL)
     got = np.array([cmd.twist.linear.x, cmd.twist.linear.y])
     np.testing.assert_allclose(got, expected, rtol=1e-12)
     assert np.linalg.norm(got - policy) > 0.05   # the neighbours 0.5 m away held it back

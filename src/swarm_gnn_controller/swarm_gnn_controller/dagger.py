@@ -104,12 +104,14 @@ class LabellingPolicy:
         for b in range(len(own)):
             seen = np.asarray(others[b])[np.asarray(others_mask[b], bool)]
             position = np.zeros((len(seen) + 1, 3))
+            velocity = np.zeros_like(position)
             position[0, :2], position[1:, :2] = own[b][:2], seen[:, :2]
+            velocity[0, :2], velocity[1:, :2] = own[b][2:4], seen[:, 2:4]
             centres = np.zeros((len(obstacles[b]), 3))
             centres[:, :2] = obstacles[b]
             std = (np.zeros(len(position)), np.zeros(len(centres)))
             out[b] = shield(out[b], 0, own[b], np.arange(len(position)), position, centres,
-                            obstacle_radii[b], std, self.label_safety)
+                            obstacle_radii[b], std, self.label_safety, others_velocity=velocity)
         return out
 
     def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):

@@ -231,7 +231,8 @@ class ControllerNode(Node):
         velocity = self.policy.command(**policy_inputs(
             self.drone_id, self._own[1], states.ids[alive], *seen, world.obstacle_radii))[0]
         velocity = shield(velocity, self.drone_id, self._own[1], states.ids[alive], seen[0],
-                          seen[3], world.obstacle_radii, self.filter.position_std(), self.safety)
+                          seen[3], world.obstacle_radii, self.filter.position_std(), self.safety,
+                          others_velocity=seen[1], velocity_std=self.filter.velocity_std())
         velocity = clip_speed(velocity, self.cfg['max_speed'])
         msg = TwistStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)

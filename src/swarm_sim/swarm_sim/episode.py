@@ -100,7 +100,8 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                     v = policy.command(**policy_inputs(
                         i, own, ids, *seen, world.obstacle_radii))[0]
                     v = shield(v, i, own, ids, seen[0], seen[3], world.obstacle_radii,
-                               filters[i].position_std(), safety)
+                               filters[i].position_std(), safety, others_velocity=seen[1],
+                               velocity_std=filters[i].velocity_std())
                     guards[i].set(t_ns, clip_speed(v, loop.ctrl_max_speed))
             rpm = np.empty((n, 4))
             position, quaternion, velocity = (a.tolist() for a in (

@@ -61,6 +61,16 @@ class ObservationFilter:
         obstacles = np.sqrt(self._static[1][1:].max(axis=1))
         return others, obstacles
 
+    def velocity_std(self):
+        """Return the standard deviation [m/s] of the last estimates' horizontal velocities.
+
+        ``(others (N,))``, per row the larger of the two axes'; all zero at ``sigma = 0`` and
+        before the first call, as :meth:`position_std`.
+        """
+        if self.sigma == 0.0 or self._p is None:
+            return np.zeros(self._rows[0])
+        return np.sqrt(self._p[:, :, 1, 1].max(axis=1))
+
     def __call__(self, t, ids, position, velocity, goal, obstacle_centres):
         """Return the filtered (position, velocity, goal, obstacle_centres) at time ``t`` [s].
 

@@ -7,14 +7,24 @@ a margin that grows with that uncertainty. For every other drone j at estimated 
 direction n (unit vector from the drone to j), and every obstacle of radius R at centre distance
 d, the commanded horizontal velocity v must satisfy
 
-    v . n <= max(0, gain * (d - (distance + sigmas * std_j)))          (other drone)
-    v . n <= gain * (d - R - (obstacle_distance + sigmas * std_k))     (obstacle)
+    v . n <= max(0, gain * (d - (distance + sigmas * std_j))) + away_j   (other drone)
+    v . n <= gain * (d - R - (obstacle_distance + sigmas * std_k))       (obstacle)
 
 so a drone may not close in on a neighbour inside the margin (it is never pushed away from one:
 the policy's own separation does that, and pushing on phantom neighbours spreads the swarm),
-and it backs off an obstacle it is too close to. The command is projected onto these half
-planes one after the other, at most ``SWEEPS`` times (alternating projections; the last sweep's
-residual is small for the few constraints that are active at once). A command that lost speed
+and it backs off an obstacle it is too close to. ``away_j = max(0, u_j . n - sigmas *
+vstd_j)`` is the speed at which j is perceived to move away (u_j its perceived velocity,
+vstd_j that velocity's uncertainty): the bound is on the *closing* speed, so a drone may follow
+a neighbour that flies ahead of it. Without that credit (the shield before 2026-12-18) every
+drone behind another in a flock at 0.4 m had to slow to 0.3 m/s: on the deployment scenario the
+shielded swarm reached the goal 2 s later (last drone at 10.2 s instead of 8.2 s).
+
+Unfiltered, the shield knows of no uncertainty (both stds are 0): the perceived velocities are
+taken as they come, noise included.
+
+The command is projected onto these half planes one after the other, at most ``SWEEPS`` times
+(alternating projections; the last sweep's residual is small for the few constraints that are
+active at once). A command that lost speed
 that way is then scaled back to the policy's speed and projected again: the drone slides along
 the margin instead of stalling in front of it (measured at sigma 0.8, 80 trials: the swarm's
 final centroid 0.54 m from the goal instead of 0.82 m; 5 trials with a contact instead of 4).
@@ -55,14 +65,17 @@ class SafetyParams:
 
 
 def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_radii,
-           position_std, params):
+           position_std, params, others_velocity=None, velocity_std=None):
     """Return the horizontal command (2,) [m/s] that keeps ``params``' margins.
 
     ``velocity`` (2,) the policy's command; ``own`` (4,) the drone's x, y, vx, vy (perfect);
     ``ids`` (N,) and ``position`` (N, 3) the perceived swarm (the drone's own row is skipped);
     ``obstacle_centres`` (M, 3), ``obstacle_radii`` (M,); ``position_std`` the
     ``(others (N,), obstacles (M,))`` uncertainty of those positions
-    (:meth:`swarm_sim.perception.ObservationFilter.position_std`).
+    (:meth:`swarm_sim.perception.ObservationFilter.position_std`); ``others_velocity`` (N, 3)
+    the perceived velocities (None: every neighbour treated as standing still) and
+    ``velocity_std`` (N,) their uncertainty
+    (:meth:`swarm_sim.perception.ObservationFilter.velocity_std`; None: zero).
     """
     v = np.array(velocity, dtype=float)[:2]
     if not params.enabled:
@@ -76,8 +89,16 @@ def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_ra
     margin_drones = params.distance + params.sigmas * np.asarray(others_std)[others]
     margin_obstacles = (np.asarray(obstacle_radii, dtype=float) + params.obstacle_distance
                         + params.sigmas * np.asarray(obstacle_std))
+    away = np.zeros(len(to_drones))
+    if others_velocity is not None and len(away):
+        toward = offsets[0] / np.maximum(to_drones, 1e-9)[:, None]
+        moving = np.einsum('ij,ij->i', np.asarray(others_velocity, dtype=float)[others, :2],
+                           toward)
+        if velocity_std is not None:
+            moving = moving - params.sigmas * np.asarray(velocity_std, dtype=float)[others]
+        away = np.maximum(0.0, moving)
     bound = np.concatenate([
-        np.maximum(0.0, params.gain * (to_drones - margin_drones)),
+        np.maximum(0.0, params.gain * (to_drones - margin_drones)) + away,
         params.gain * (to_obstacles - margin_obstacles)])
     offset, distance = np.concatenate(offsets), np.concatenate([to_drones, to_obstacles])
     keep = distance > 1e-9   # on top of each other: no direction to keep off

@@ -99,11 +99,13 @@ def test_position_std_shrinks_as_observations_accumulate_and_is_zero_unfiltered(
         filt(k * DT, [0, 1, 2], *obs)
         others, obstacles = filt.position_std()
         assert others.shape == (3,) and obstacles.shape == (1,)
-        stds.append((others.max(), obstacles[0]))
-    assert stds[0] == pytest.approx((0.5, 0.5))         # a new track: one observation's
+        stds.append((others.max(), obstacles[0], filt.velocity_std().max()))
+    assert stds[0] == pytest.approx((0.5, 0.5, 0.5))    # a new track: one observation's
     assert stds[-1][0] < 0.8 * 0.5                       # moving drones: a steady state below
     assert stds[-1][1] < 1.2 * 0.5 / np.sqrt(30)         # a static obstacle: the mean of 30
+    assert stds[-1][2] < 0.5                             # velocities: measured and tracked
     off = ObservationFilter(0.0)
     off(0.0, [0, 1, 2], *seen[0])
     np.testing.assert_array_equal(off.position_std()[0], np.zeros(3))
     np.testing.assert_array_equal(off.position_std()[1], np.zeros(1))
+    np.testing.assert_array_equal(off.velocity_std(), np.zeros(3))

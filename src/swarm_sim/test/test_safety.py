@@ -11,8 +11,11 @@ NO_OBSTACLES = (np.zeros((0, 3)), np.zeros(0))
 
 
 def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle_std=None,
-             params=None):
-    """Shield drone 0 at the origin against drones 1.. at ``others`` (K, 2)."""
+             params=None, others_velocity=None, velocity_std=None):
+    """Shield drone 0 at the origin against drones 1.. at ``others`` (K, 2).
+
+    ``others_velocity`` (K, 2) and ``velocity_std`` (K,) their perceived velocities.
+    """
     others = np.asarray(others, dtype=float).reshape(-1, 2)
     ids = np.arange(len(others) + 1)
     position = np.zeros((len(ids), 3))
@@ -20,8 +23,14 @@ def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle
     std = np.zeros(len(ids)) if others_std is None else np.r_[0.0, others_std]
     centres, radii = obstacles
     obstacle_std = np.zeros(len(radii)) if obstacle_std is None else obstacle_std
+    velocity_of = None
+    if others_velocity is not None:
+        velocity_of = np.zeros((len(ids), 3))
+        velocity_of[1:, :2] = others_velocity
+    velocity_std = None if velocity_std is None else np.r_[0.0, velocity_std]
     return shield(np.asarray(velocity, dtype=float), 0, OWN, ids, position, centres, radii,
-                  (std, obstacle_std), SafetyParams() if params is None else params)
+                  (std, obstacle_std), SafetyParams() if params is None else params,
+                  others_velocity=velocity_of, velocity_std=velocity_std)
 
 
 def test_off_is_an_exact_pass_through():
@@ -54,6 +63,28 @@ def test_the_closing_speed_shrinks_with_the_distance_to_the_margin():
     # so the drone is inside it and may not close in at all.
     out = shielded([2.0, 0.0], [[0.5, 0.0]], others_std=[0.2])
     np.testing.assert_allclose(out, [0.0, 0.0], atol=1e-12)
+
+
+def test_the_bound_is_on_the_closing_speed_so_a_drone_may_follow_one_flying_ahead():
+    # A neighbour 0.4 m ahead flying on at 1 m/s: a standing one would allow 0.3 m/s towards
+    # it, one flying away allows its own 1 m/s more (the gap does not shrink).
+    np.testing.assert_allclose(shielded([2.0, 0.0], [[0.4, 0.0]]), [0.3, 0.0])
+    np.testing.assert_allclose(shielded([2.0, 0.0], [[0.4, 0.0]], others_velocity=[[1.0, 0.0]]),
+                               [1.3, 0.0])
+    # Inside the margin: follow it, no faster.
+    np.testing.assert_allclose(shielded([2.0, 0.0], [[0.2, 0.0]], others_velocity=[[1.0, 0.0]]),
+                               [1.0, 0.0])
+    # Only what is known of its velocity counts: 2 sigmas of 0.4 m/s take 0.8 m/s off the credit.
+    np.testing.assert_allclose(shielded([2.0, 0.0], [[0.2, 0.0]], others_velocity=[[1.0, 0.0]],
+                                        velocity_std=[0.4]), [0.2, 0.0], atol=1e-12)
+
+
+def test_a_neighbour_coming_closer_does_not_push_the_drone_away():
+    # Moving towards the drone, it gives no credit and takes none: the standing-still bound.
+    np.testing.assert_allclose(shielded([2.0, 0.0], [[0.4, 0.0]], others_velocity=[[-1.0, 0.0]]),
+                               [0.3, 0.0])
+    np.testing.assert_array_equal(
+        shielded([0.0, 0.0], [[0.1, 0.0]], others_velocity=[[-1.0, 0.0]]), [0.0, 0.0])
 
 
 def test_two_neighbours_ahead_stop_the_approach_to_both():
