@@ -7,7 +7,6 @@ trajectory must equal the first bit for bit, and every node must have counted wh
 """
 
 import math
-import time
 
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
@@ -149,11 +148,14 @@ def fly(ros_context, executor, scenario, n, with_garbage):
     for node in (*nodes.values(), probe):
         executor.add_node(node)
     sim = nodes['sim']
-    replies, last = [], [0.0]
+    replies, burst_at = [], [None]
 
     def step():
-        if time.monotonic() - last[0] > 0.02:   # every kind, every topic, at 50 Hz
-            last[0] = time.monotonic()
+        # Every kind on every topic once per simulator step (60 bursts a flight), so the flood
+        # is as large on a slow machine as on a fast one. A burst every 20 ms of wall time
+        # starved the single executor on a slow day: the flight passed its 180 s bound.
+        if burst_at[0] != sim.step:
+            burst_at[0] = sim.step
             for publisher, messages in publishers:
                 for message in messages:
                     publisher.publish(message)
