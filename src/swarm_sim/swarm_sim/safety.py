@@ -24,10 +24,10 @@ taken as they come, noise included.
 
 The command is projected onto these half planes one after the other, at most ``SWEEPS`` times
 (alternating projections; the last sweep's residual is small for the few constraints that are
-active at once). A command that lost speed
-that way is then scaled back to the policy's speed and projected again: the drone slides along
-the margin instead of stalling in front of it (measured at sigma 0.8, 80 trials: the swarm's
-final centroid 0.54 m from the goal instead of 0.82 m; 5 trials with a contact instead of 4).
+active at once). A command that lost speed that way is then scaled back to the policy's speed
+and projected again: the drone slides along the margin instead of stalling in front of it
+(measured at sigma 0.8, 80 trials: the swarm's final centroid 0.54 m from the goal instead of
+0.82 m; 5 trials with a contact instead of 4).
 
 A controller-side check, like a drone's runtime assurance: it needs nothing but the drone's own
 state and its (filtered) observations, so it runs on every drone with any policy.
