@@ -22,7 +22,8 @@ from boids_expert.cli import one_line, Parser, UsageError
 
 
 PRESETS = {'default': 'boids_default.yaml', 'thesis': 'boids_thesis.yaml',
-           'scaled': 'boids_scaled.yaml', 'general': 'boids_general.yaml'}
+           'scaled': 'boids_scaled.yaml', 'general': 'boids_general.yaml',
+           'general_fast': 'boids_general_fast.yaml'}
 DEFAULT_TRAJECTORIES = 2048
 DEFAULT_STEPS = 35
 DEFAULT_CHUNK = 2048
@@ -160,7 +161,7 @@ def config_dir() -> Path:
 
 
 def preset_path(preset: str = 'default') -> Path:
-    """Path of a shipped preset config (``default``, ``scaled`` or ``thesis``)."""
+    """Path of a shipped preset config (a key of ``PRESETS``)."""
     if preset not in PRESETS:
         raise ValueError(f'unknown preset {preset!r}; choose one of {", ".join(PRESETS)}')
     return config_dir() / PRESETS[preset]
@@ -385,7 +386,8 @@ def _build_parser() -> argparse.ArgumentParser:
                         help='shipped config: default (metres, Crazyflie-flyable), scaled '
                              '(default, tuned for swarms of 3-15 at one goal), general (scaled, '
                              'any approach direction, 0-3 obstacles, 3-12 boids: the '
-                             'generalization benchmark) or thesis (Table 3.2 units)')
+                             'generalization benchmark), general_fast (general at 1.5 m/s: '
+                             "the default controller's expert) or thesis (Table 3.2 units)")
     parser.add_argument('--min-agents', type=int, metavar='A',
                         help='fewest boids per trajectory (default: from the config)')
     parser.add_argument('--max-agents', type=int, metavar='B',

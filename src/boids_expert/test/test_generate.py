@@ -261,6 +261,15 @@ def test_general_preset_draws_zero_to_three_obstacles_from_every_direction(tmp_p
     assert np.array_equal(dataset.load(tmp_path / 'general.npz').mask, data.mask)
 
 
+def test_general_fast_preset_is_the_general_one_at_the_controllers_speed_limit():
+    """The default GNN's expert: only max_speed differs from the general preset."""
+    general = gen.load_config(gen.preset_path('general'))
+    fast = gen.load_config(gen.preset_path('general_fast'))
+    assert fast.sampling == general.sampling
+    assert fast.boids.max_speed == 1.5 and general.boids.max_speed == 1.0
+    assert dataclasses.replace(fast.boids, max_speed=general.boids.max_speed) == general.boids
+
+
 def test_obstacle_count_range_is_validated():
     sampling = gen.load_config(gen.preset_path('general')).sampling.to_dict()
     with pytest.raises(ValueError, match="'n_obstacles' must be an integer >= 0 or a range"):

@@ -4,7 +4,9 @@ Builds the drone's graph from its own odom (perfect) and the relay's observed st
 runs one forward pass per controller tick and publishes ``cmd_vel`` = measured velocity +
 predicted velocity change (see :mod:`swarm_sim.controller_node` for topics and timing)::
 
-    ros2 run swarm_gnn_controller gnn_controller --ros-args -r __ns:=/drone0 -p model:=gnn_general
+    ros2 run swarm_gnn_controller gnn_controller --ros-args -r __ns:=/drone0 -p model:=gnn_noise
+
+(default model ``gnn_general_fast``).
 
 Only the checkpoint is loaded: no training code is imported. The safety shield is on by
 default (``safety_distance`` 0.25 m), as the default model was benchmarked; ``-p
@@ -30,7 +32,7 @@ def _shield_on(param):
     return replace(param, default=SafetyParams.distance, description=(
         "safety shield (swarm_sim.safety): margin kept from the other drones' estimated "
         'centres [m], widened by safety_sigmas standard deviations of the estimates; on by '
-        'default for the GNN, as gnn_general was benchmarked (docs/generalization.md); 0: no '
+        'default for the GNN, as gnn_general_fast was benchmarked (docs/generalization.md); 0: no '
         'shield'))
 
 
@@ -39,7 +41,7 @@ class GnnControllerNode(ControllerNode):
 
     PARAMS = [
         *map(_shield_on, COMMON_PARAMS),
-        Param('model', 'gnn_general', 'checkpoint: a shipped model name or a .pt file path'),
+        Param('model', 'gnn_general_fast', 'checkpoint: a shipped model name or a .pt file path'),
         Param('max_delta_v', 0.0,
               'clip of the predicted velocity change per tick [m/s]; 0 disables', 0.0, 20.0),
     ]

@@ -95,19 +95,22 @@ def test_shipped_models_load_by_name(name):
     assert os.path.getsize(ckpt.source) < 1_000_000
 
 
-def test_default_model_predicts_held_out_general_demonstrations(tmp_path):
-    """gnn_general's single-step normalised error on 12 s demonstrations of its expert drawn
-    with a seed no training used (the issue's bound: 0.03; the 512-trajectory held-out set of
-    models/README.md gives 0.0196), from every direction, with 0-3 obstacles."""
+@pytest.mark.parametrize('name, preset', [('gnn_general_fast', 'general_fast'),
+                                          ('gnn_general', 'general')])
+def test_general_models_predict_held_out_demonstrations_of_their_expert(tmp_path, name, preset):
+    """The single-step normalised error of the general models (gnn_general_fast is the default
+    controller) on 12 s demonstrations of their expert drawn with a seed no training used (the
+    issue's bound: 0.03; the 512-trajectory held-out sets of models/README.md give 0.0156 and
+    0.0196), from every direction, with 0-3 obstacles."""
     from boids_expert import dataset
     from boids_expert.generate import generate, load_config, preset_path
     from swarm_gnn_controller.data import load_npz, persistence_mse
     from swarm_gnn_controller.evaluate import rollout_error
 
     path = tmp_path / 'heldout.npz'
-    dataset.save(path, generate(128, 60, 20_261_218, load_config(preset_path('general'))))
+    dataset.save(path, generate(128, 60, 20_261_218, load_config(preset_path(preset))))
     data = load_npz(str(path))
-    dyn = load_checkpoint('gnn_general').dynamics
+    dyn = load_checkpoint(name).dynamics
     assert dyn.features.frame == 'goal'
     error = rollout_error(dyn, data, 1) / persistence_mse(data)
     assert error <= 0.03, error

@@ -63,7 +63,8 @@ def test_missing_model_raises_checkpoint_error():
         GnnPolicy.from_checkpoint('gnn_does_not_exist')
 
 
-@pytest.mark.parametrize('name', ['gnn_clean', 'gnn_noise', 'gnn_scaled', 'gnn_general'])
+@pytest.mark.parametrize('name', ['gnn_clean', 'gnn_noise', 'gnn_scaled', 'gnn_general',
+                                  'gnn_general_fast'])
 def test_shipped_policy_heads_for_the_goal(name):
     # Thesis scenario: drones at (-1, y), goal (3, 3), obstacle (1.5, 1.5) r 0.5. A drone at
     # rest accelerates towards the goal, and still does when the goal is 30 m away.
@@ -83,9 +84,10 @@ def test_shipped_policy_heads_for_the_goal(name):
 
 
 def test_default_policy_command_rotates_with_the_scene():
-    """gnn_general as the controller node calls it (float32, NumPy in and out): turning the
-    whole scene about any point turns every drone's command, to float precision."""
-    policy = GnnPolicy.from_checkpoint('gnn_general')
+    """The default gnn_general_fast as the controller node calls it (float32, NumPy in and
+    out): turning the whole scene about any point turns every drone's command, to float
+    precision."""
+    policy = GnnPolicy.from_checkpoint('gnn_general_fast')
     rng = np.random.default_rng(7)
     own = np.concatenate([rng.uniform(-2, 2, (6, 2)), rng.uniform(-0.5, 0.5, (6, 2))], 1)
     others = np.concatenate([rng.uniform(-2, 2, (6, 5, 2)), rng.uniform(-0.5, 0.5, (6, 5, 2))],

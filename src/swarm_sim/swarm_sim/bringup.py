@@ -31,7 +31,7 @@ class ControllerKind:
 
 
 CONTROLLERS = {
-    'gnn': ControllerKind('swarm_gnn_controller', 'gnn_controller', 'model', 'gnn_general'),
+    'gnn': ControllerKind('swarm_gnn_controller', 'gnn_controller', 'model', 'gnn_general_fast'),
     'boids': ControllerKind('boids_expert', 'boids_controller', 'preset', 'default'),
 }
 

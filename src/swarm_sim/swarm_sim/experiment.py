@@ -8,7 +8,7 @@ seed ``seed + t`` for every controller and sigma, so controllers meet the same n
 ``generalization``: every controller flies the same E procedural scenarios
 (:mod:`swarm_sim.procedural`: 3-12 drones, 0-3 obstacles, any goal and approach direction), one
 per seed of a seed range (``heldout`` by default; the seed also seeds the noise), the Boids
-expert (``boids:general``, the rules the default GNN imitates) always among them as the
+expert (``boids:general_fast``, the rules the default GNN imitates) always among them as the
 anchor. It reports the shares of contact-free episodes and of
 episodes that end with every drone at the goal, with 95 % Wilson score intervals, overall, by
 obstacle count and by drone count, the time until the last drone arrived (mean with a Student t
@@ -50,10 +50,11 @@ _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2
 
 #: The GNN that ``generalization`` flies by default (shielded, as swarm_up flies it, and bare),
 #: beside the anchor.
-DEFAULT_GNN = 'gnn_general'
+DEFAULT_GNN = 'gnn_general_fast'
 #: The expert every ``generalization`` run flies: the Boids rules the default GNN imitates
-#: (boids_expert's ``general`` preset, the ``scaled`` rules with the benchmark's sampling).
-ANCHOR = 'boids:general'
+#: (boids_expert's ``general_fast`` preset: the ``scaled`` rules at 1.5 m/s with the
+#: benchmark's sampling).
+ANCHOR = 'boids:general_fast'
 GENERALIZATION_FIELDS = (
     'controller', 'model', 'sigma', 'episode', 'seed', 'n_drones', 'n_obstacles',
     'goal_tolerance_m', 'collisions', 'contact_free', 'first_collision_time_s', 'drones_at_goal',

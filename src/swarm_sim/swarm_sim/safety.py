@@ -29,6 +29,14 @@ and projected again: the drone slides along the margin instead of stalling in fr
 (measured at sigma 0.8, 80 trials: the swarm's final centroid 0.54 m from the goal instead of
 0.82 m; 5 trials with a contact instead of 4).
 
+The gain is 1.5 s^-1 (2 s^-1 before 2026-12-18). Each of two drones closing in on each other
+takes that allowance, the controller commands at 5 Hz and the PID needs a tick to follow: at 2
+s^-1 a pair could close 0.2 m in a tick and touch (0.13 m) from outside the margin. Measured
+with gnn_general_fast on 800 tune episodes (seeds 2,000,000-2,000,799): 0 episodes with a
+contact instead of 21 (7 and 14 in the two blocks of 400), the last drone at the goal as early
+(median 4.38 s either way); on the first 400, a 0.3 m margin instead helped less (1 episode)
+and cutting the follow credit hurt (11 and 12 at half and no credit).
+
 A controller-side check, like a drone's runtime assurance: it needs nothing but the drone's own
 state and its (filtered) observations, so it runs on every drone with any policy.
 """
@@ -47,7 +55,7 @@ class SafetyParams:
 
     distance: float = 0.25           # [m] margin kept from other drones' estimated centres
     sigmas: float = 2.0              # [-] position standard deviations added to the margins
-    gain: float = 2.0                # [1/s] closing speed allowed per metre outside a margin
+    gain: float = 1.5                # [1/s] closing speed allowed per metre outside a margin
     obstacle_distance: float = 0.3   # [m] margin kept from obstacle surfaces
 
     def __post_init__(self):

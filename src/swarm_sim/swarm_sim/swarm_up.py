@@ -66,8 +66,8 @@ def build_parser():
     parser.add_argument('--controller', choices=sorted(CONTROLLERS), default='gnn',
                         help='controller on every drone')
     parser.add_argument('--model', default=None,
-                        help='GNN checkpoint (name or path; default gnn_general) or Boids preset '
-                             '(default: default)')
+                        help='GNN checkpoint (name or path; default gnn_general_fast) or '
+                             'Boids preset (default: default)')
     parser.add_argument('--noise', type=float, default=0.0,
                         help='Gaussian sigma on what each drone perceives of the others, the '
                              'goal and the obstacles [m, m/s]')
@@ -78,8 +78,8 @@ def build_parser():
                         help="check every controller's command with the safety shield "
                              '(swarm_sim.safety): keep a margin from the perceived drones and '
                              'obstacles that grows with the uncertainty of --filter-sigma; '
-                             'default: on for the GNN (as gnn_general was benchmarked), off for '
-                             'the Boids expert')
+                             'default: on for the GNN (as gnn_general_fast was benchmarked), '
+                             'off for the Boids expert')
     parser.add_argument('--dropout', type=float, default=0.0,
                         help="probability that a relay does not refresh a drone's observation "
                              '(it keeps the last one, as a lossy radio would)')
@@ -542,7 +542,7 @@ class _Progress:
 def main(argv=None):
     """Entry point of ``ros2 run swarm_sim swarm_up``; returns the exit status."""
     args = build_parser().parse_args(argv)
-    if args.shield is None:   # the GNN flies shielded, as gnn_general was benchmarked
+    if args.shield is None:   # the GNN flies shielded, as gnn_general_fast was benchmarked
         args.shield = args.controller == 'gnn'
     try:
         scenario_file, scenario, model, policy = _check_args(args)

@@ -8,6 +8,7 @@ from swarm_sim.safety import SafetyParams, shield
 
 OWN = np.array([0.0, 0.0, 0.0, 0.0])   # x, y, vx, vy
 NO_OBSTACLES = (np.zeros((0, 3)), np.zeros(0))
+PARAMS = SafetyParams(gain=2.0)   # the arithmetic of the tests below is written for 2 s^-1
 
 
 def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle_std=None,
@@ -29,7 +30,7 @@ def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle
         velocity_of[1:, :2] = others_velocity
     velocity_std = None if velocity_std is None else np.r_[0.0, velocity_std]
     return shield(np.asarray(velocity, dtype=float), 0, OWN, ids, position, centres, radii,
-                  (std, obstacle_std), SafetyParams() if params is None else params,
+                  (std, obstacle_std), PARAMS if params is None else params,
                   others_velocity=velocity_of, velocity_std=velocity_std)
 
 
