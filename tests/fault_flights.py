@@ -110,8 +110,12 @@ def wait_for_flight(clock, sim_seconds, timeout=180):
         raise AssertionError(f'the swarm never reached {sim_seconds} s of sim time')
 
 
-def killed_controller_restarted(out, clock, kill_at_s=5.0):
-    """Real time, respawn 1: drone 4's controller is killed at ``kill_at_s`` and restarted."""
+def killed_controller_restarted(out, clock, kill_at_s=3.0):
+    """Real time, respawn 1: drone 4's controller is killed at ``kill_at_s`` and restarted.
+
+    At 3 s the default GNN's drone 4 is still about 2 m from the goal (the drones reach it at
+    3.5-5.1 s).
+    """
     process = start_swarm(out, '--controller', 'gnn', '--clock', 'realtime', '--duration',
                           '20', '--respawn', '1')
     wait_for_flight(clock, kill_at_s)

@@ -112,7 +112,7 @@ def test_scale_with_models_given_as_paths_plots_each_trajectory(tmp_path):
 
 def test_generalization_on_the_ros_graph_writes_the_inproc_row(tmp_path):
     command = ['generalization', '--episodes', '1', '--seeds', 'test', '--controllers',
-               'boids:general', '--duration', '3']
+               'boids:general_fast', '--duration', '3']   # the anchor: one controller
     for transport in ('ros', 'inproc'):
         result = experiment(*command, '--transport', transport, '--output',
                             str(tmp_path / transport))
@@ -121,7 +121,8 @@ def test_generalization_on_the_ros_graph_writes_the_inproc_row(tmp_path):
         ros, = csv.DictReader(stream)
     with (tmp_path / 'inproc' / 'trials.csv').open(newline='') as stream:
         inproc, = csv.DictReader(stream)
-    assert (ros['controller'], ros['model']) == ('boids', 'general') and int(ros['n_drones']) >= 3
+    assert (ros['controller'], ros['model']) == ('boids', 'general_fast')
+    assert int(ros['n_drones']) >= 3
     assert not list(tmp_path.glob('ros/.trial.*'))   # the scenario file went with its run
     keys = ('seed', 'n_drones', 'n_obstacles', 'collisions', 'drones_at_goal',
             'time_to_goal_s', 'mean_time_to_goal_s', 'episode_reward')

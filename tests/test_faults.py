@@ -26,7 +26,9 @@ def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path, sim_cloc
     # Real time: what the flight looks like after the kill (contacts, who ends at the goal)
     # depends on late ticks while the restarted process imports torch; benchmarks/
     # bench_faults.py keeps those statistics. Here: the fault is handled.
-    flight = ff.killed_controller_restarted(tmp_path / 'run', sim_clock, kill_at_s=5.0)
+    # Killed on the way (the default GNN's drones reach the goal at 3.5-5.1 s: a kill at 5 s,
+    # as before 2026-12-18, found drone 4 there already, with nowhere left to fly).
+    flight = ff.killed_controller_restarted(tmp_path / 'run', sim_clock, kill_at_s=3.0)
     summary = flight.summary
     assert flight.code == 0, flight.stderr
     assert [d['node'] for d in summary['node_deaths']] == ['/drone4/controller'], flight.stderr
@@ -35,14 +37,17 @@ def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path, sim_cloc
     assert summary['completed'] and summary['missing_states'] == 0
     # The death is dated by the simulator's clock, not before the kill.
     died_s = summary['node_deaths'][0]['sim_time_s']
-    assert 5.0 <= died_s <= flight.extra['killed_at_sim_s'] + 2.0, summary['node_deaths']
-    # While it was down (from the 0.5 s setpoint timeout on, for a second) drone 4 held its
-    # position: the PID's failsafe, a fixed law of sim time ...
+    assert 3.0 <= died_s <= flight.extra['killed_at_sim_s'] + 2.0, summary['node_deaths']
+    # While it was down (from the 0.5 s setpoint timeout on, and once the failsafe has stopped
+    # it from its cruise: 1 to 2 s after the death) drone 4 held its position: the PID's
+    # failsafe, a fixed law of sim time. Measured at 3 s (2 runs, 2026-12-18): it moved 0.06 m
+    # in that second, 0.10-0.13 m from 0.75 s on (still braking), 0.02-0.03 m from 1.5 s on;
+    # the restarted controller took over later than 3 s after the death.
     died = round(died_s * PID_HZ)
-    held = flight.positions[died + 30:died + 70, 4]
+    held = flight.positions[died + 40:died + 80, 4]
     assert np.ptp(held[:, 0]) < 0.15 and np.ptp(held[:, 1]) < 0.15
     # ... then its new controller flew it on: it ends much nearer the goal than it hovered.
-    hovering = flight.goal_distance([4], step=died + 70)[0]
+    hovering = flight.goal_distance([4], step=died + 80)[0]
     assert flight.goal_distance([4])[0] < 0.5 * hovering, (hovering, flight.positions[-1, 4])
 
 

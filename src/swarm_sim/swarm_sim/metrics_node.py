@@ -54,7 +54,7 @@ class MetricsNode(Node):
         self.metrics = None
         self._world = None
         self.pub = self.create_publisher(SwarmMetrics, '/swarm/metrics', qos.EVENTS)
-        state_qos = qos.state_qos(cfg['clock'])
+        state_qos = qos.recording_qos(cfg['clock'])
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos,

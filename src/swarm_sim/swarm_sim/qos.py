@@ -20,6 +20,15 @@ LOCKSTEP_STATE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
+#: Real-time readers that keep every state but are not in the control loop (the bring-up's
+#: supervisor, metrics): the sensor samples, with a history deep enough that a stall of the
+#: reader's executor loses none. At depth 5 (125 ms at 40 Hz) the supervisor lost 7 states
+#: while a restarted controller imported torch on a loaded 2-core machine (twice in fresh
+#: clones, 2026-12-18); a best-effort reader's depth does not slow the writer.
+RECORDED_SENSOR_STATE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
 #: Commands (velocity setpoints, rotor speeds) in both clock modes.
 COMMAND = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -50,3 +59,8 @@ CLOCK = QoSProfile(
 def state_qos(clock_mode):
     """Return the QoS of state topics for a clock mode ('lockstep' or 'realtime')."""
     return LOCKSTEP_STATE if clock_mode == 'lockstep' else SENSOR_STATE
+
+
+def recording_qos(clock_mode):
+    """Return the QoS of a state reader that keeps every sample but takes no part in control."""
+    return LOCKSTEP_STATE if clock_mode == 'lockstep' else RECORDED_SENSOR_STATE

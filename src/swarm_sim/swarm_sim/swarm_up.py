@@ -251,7 +251,7 @@ class Supervisor:
         self.flight_wall = None         # ... of step 1's: step 0 is the start handshake
         self.events = SwarmEvent
         node.create_subscription(SwarmState, '/swarm/states', self._on_states,
-                                 qos.state_qos(scenario.clock), raw=True)   # NumPy decoding
+                                 qos.recording_qos(scenario.clock), raw=True)   # NumPy decoding
         node.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
         # Every node's counters (rejected messages, late answers, ...), latest per node.
         self.diagnostics = {}

@@ -101,7 +101,8 @@ def test_boids_is_always_the_anchor():
     args = parser.parse_args(['generalization'])
     assert args.controllers == [experiment.controller_spec(experiment.DEFAULT_GNN + '+shield'),
                                 experiment.controller_spec(experiment.DEFAULT_GNN),
-                                ('boids', 'general')]
+                                ('boids', 'general_fast')]
+    assert experiment.DEFAULT_GNN == 'gnn_general_fast'   # whose expert general_fast is
     assert args.seeds == 'heldout' and args.episodes == 200 and args.sigma == 0.0
 
 
@@ -113,7 +114,7 @@ def _rows(folder):
 def test_generalization_writes_resumes_and_refuses_bad_input(tmp_path, capsys):
     out = tmp_path / 'gen'
     argv = ['generalization', '--episodes', '2', '--seeds', 'test', '--workers', '1',
-            '--controllers', 'boids:general', '--duration', '3', '--output', str(out),
+            '--controllers', 'boids:general_fast', '--duration', '3', '--output', str(out),
             '--quiet']
     assert experiment.main(argv) == 0
     assert capsys.readouterr().out.splitlines()[-1] == (
