@@ -87,11 +87,20 @@ def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path, sim_clock
     late = summary['late_inputs_per_drone']
     assert late[2] >= flight.positions.shape[0] - died - 2 * PID_HZ, late
     assert flight.positions[-1, 2, 2] < 0.1                  # its rotors stopped: it fell
-    # The others flew on: each ended far nearer the goal than it started (4.0-4.6 m away);
-    # where exactly, and whether they touched, is real-time flight quality (bench_faults.py).
+    # The others flew on: each ended far nearer the goal than it started (4.0-4.6 m away).
+    # Where exactly, and whether they touched, is real-time flight quality (bench_faults.py):
+    # a drone whose own commands came late (the simulator stops rotors after 0.5 s without
+    # one) or that touched something may fall for reasons of its own. CI on 2026-12-18 had
+    # drone 3 down at 0.8 s, 1.2 s before the kill, on a slow day; 11 flights here (8 beside a
+    # busy process, `bench_faults.py pid --repeats 8 --hog 1`) had none. So: every other drone
+    # that kept its commands and touched nothing flew on, and those are most of them.
+    per_drone = summary['per_drone']
+    steps = flight.positions.shape[0] - 1
     others = [0, 1, 3, 4]
-    assert np.all(flight.goal_distance(others) < 0.5 * flight.goal_distance(others, step=0)), \
-        flight.positions[-1]
+    clean = [i for i in others if per_drone[i]['collisions'] == 0 and late[i] < 0.1 * steps]
+    assert len(clean) >= 3, (per_drone, late)
+    assert np.all(flight.goal_distance(clean) < 0.5 * flight.goal_distance(clean, step=0)), \
+        (clean, flight.positions[-1])
 
 
 def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path, sim_clock):
