@@ -31,7 +31,7 @@ from rclpy.node import Node
 
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim import qos
-from swarm_sim.control import clip_speed, IdGuard, policy_inputs, StampGate
+from swarm_sim.control import clip_speed, IdGuard, policy_inputs, StampGate, takes_uncertainty
 from swarm_sim.conversions import (
     MessageError,
     read_swarm_state,
@@ -67,6 +67,13 @@ COMMON_PARAMS = [
           'safety shield: closing speed allowed per metre outside a margin [1/s]', 0.01, 100.0),
     Param('safety_obstacle_distance', SafetyParams.obstacle_distance,
           'safety shield: margin kept from obstacle surfaces [m]', 0.0, 10.0),
+    Param('safety_handover_radius', SafetyParams.handover_radius,
+          'safety shield: within this distance of the perceived goal the drone margins use '
+          'safety_handover_sigmas instead of safety_sigmas (back to those by twice the '
+          'distance), so a noisy swarm can pack at the goal [m]; 0: no hand-over', 0.0, 100.0),
+    Param('safety_handover_sigmas', SafetyParams.handover_sigmas,
+          'safety shield: the standard deviations added to the drone margins near the goal',
+          0.0, 10.0),
     Param('observation_wait_s', 0.05,
           "realtime: longest wait on a tick for the relay's observation of that tick before "
           'acting on the newest one [s wall]; the observation takes one hop more than odom',
@@ -110,9 +117,11 @@ class ControllerNode(Node):
         self.lockstep = cfg['clock'] == 'lockstep'
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.policy = self.make_policy(cfg)
+        self._uncertain = takes_uncertainty(self.policy)
         self.filter = ObservationFilter(cfg['filter_sigma'])
         self.safety = SafetyParams(cfg['safety_distance'], cfg['safety_sigmas'],
-                                   cfg['safety_gain'], cfg['safety_obstacle_distance'])
+                                   cfg['safety_gain'], cfg['safety_obstacle_distance'],
+                                   cfg['safety_handover_radius'], cfg['safety_handover_sigmas'])
         self.ticks = 0
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         # Observations come on controller ticks (lockstep), or on the PID step that opens
@@ -228,11 +237,15 @@ class ControllerNode(Node):
         alive = (states.flags & SwarmState.FLAG_ALIVE) > 0
         seen = self.filter(self._states[0] / 1e9, states.ids[alive], states.position[alive],
                            states.velocity[alive], world.goal, world.obstacle_centres)
+        std = ((self.filter.position_std()[0], self.filter.velocity_std())
+               if self._uncertain else ())
         velocity = self.policy.command(**policy_inputs(
-            self.drone_id, self._own[1], states.ids[alive], *seen, world.obstacle_radii))[0]
+            self.drone_id, self._own[1], states.ids[alive], *seen, world.obstacle_radii,
+            *std))[0]
         velocity = shield(velocity, self.drone_id, self._own[1], states.ids[alive], seen[0],
                           seen[3], world.obstacle_radii, self.filter.position_std(), self.safety,
-                          others_velocity=seen[1], velocity_std=self.filter.velocity_std())
+                          others_velocity=seen[1], velocity_std=self.filter.velocity_std(),
+                          goal=seen[2])
         velocity = clip_speed(velocity, self.cfg['max_speed'])
         msg = TwistStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)

@@ -37,6 +37,14 @@ contact instead of 21 (7 and 14 in the two blocks of 400), the last drone at the
 (median 4.38 s either way); on the first 400, a 0.3 m margin instead helped less (1 episode)
 and cutting the follow credit hurt (11 and 12 at half and no credit).
 
+Near the goal the margins hand over (``handover_radius``, ``handover_sigmas``): within that
+distance of the drone's perceived goal the drone margins add ``handover_sigmas`` standard
+deviations instead of ``sigmas``, back to ``sigmas`` linearly by twice the distance. Far out,
+where the swarm flies fast and the filter's estimates are young, the full margin holds; at the
+goal, where a swarm packs slowly, a margin of 0.25 m + 2 x 0.35 m at sigma 0.8 is wider than
+five drones can keep inside the 0.75 m goal tolerance, so the swarm would stay safe by never
+arriving (issue 18). Without noise the stds are 0 and the hand-over changes nothing.
+
 A controller-side check, like a drone's runtime assurance: it needs nothing but the drone's own
 state and its (filtered) observations, so it runs on every drone with any policy.
 """
@@ -57,9 +65,12 @@ class SafetyParams:
     sigmas: float = 2.0              # [-] position standard deviations added to the margins
     gain: float = 1.5                # [1/s] closing speed allowed per metre outside a margin
     obstacle_distance: float = 0.3   # [m] margin kept from obstacle surfaces
+    handover_radius: float = 0.75    # [m] near the goal the margins hand over (0: never)
+    handover_sigmas: float = 1.0     # [-] the sigmas within handover_radius of the goal
 
     def __post_init__(self):
-        for name in ('distance', 'sigmas', 'obstacle_distance'):
+        for name in ('distance', 'sigmas', 'obstacle_distance', 'handover_radius',
+                     'handover_sigmas'):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f'safety {name} must be a finite number >= 0, got {value}')
@@ -71,9 +82,20 @@ class SafetyParams:
         """Whether the shield changes anything (``distance`` > 0)."""
         return self.distance > 0.0
 
+    def sigmas_at(self, goal_distance):
+        """Return the sigmas of a drone at ``goal_distance`` [m] from its (estimated) goal.
+
+        ``handover_sigmas`` within ``handover_radius``, back to ``sigmas`` linearly by twice
+        that distance; ``sigmas`` everywhere when ``handover_radius`` is 0 or the goal unknown.
+        """
+        if self.handover_radius <= 0.0 or goal_distance is None:
+            return self.sigmas
+        w = min(max(goal_distance / self.handover_radius - 1.0, 0.0), 1.0)
+        return self.handover_sigmas + w * (self.sigmas - self.handover_sigmas)
+
 
 def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_radii,
-           position_std, params, others_velocity=None, velocity_std=None):
+           position_std, params, others_velocity=None, velocity_std=None, goal=None):
     """Return the horizontal command (2,) [m/s] that keeps ``params``' margins.
 
     ``velocity`` (2,) the policy's command; ``own`` (4,) the drone's x, y, vx, vy (perfect);
@@ -83,7 +105,8 @@ def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_ra
     (:meth:`swarm_sim.perception.ObservationFilter.position_std`); ``others_velocity`` (N, 3)
     the perceived velocities (None: every neighbour treated as standing still) and
     ``velocity_std`` (N,) their uncertainty
-    (:meth:`swarm_sim.perception.ObservationFilter.velocity_std`; None: zero).
+    (:meth:`swarm_sim.perception.ObservationFilter.velocity_std`; None: zero); ``goal`` the
+    (estimated) goal, for the hand-over near it (None: no hand-over).
     """
     v = np.array(velocity, dtype=float)[:2]
     if not params.enabled:
@@ -94,7 +117,10 @@ def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_ra
     offsets = [np.asarray(position, dtype=float)[others, :2] - here,
                np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[:, :2] - here]
     to_drones, to_obstacles = (np.linalg.norm(o, axis=1) for o in offsets)
-    margin_drones = params.distance + params.sigmas * np.asarray(others_std)[others]
+    goal_distance = (None if goal is None else
+                     float(np.linalg.norm(np.asarray(goal, dtype=float)[:2] - here)))
+    sigmas = params.sigmas_at(goal_distance)
+    margin_drones = params.distance + sigmas * np.asarray(others_std)[others]
     margin_obstacles = (np.asarray(obstacle_radii, dtype=float) + params.obstacle_distance
                         + params.sigmas * np.asarray(obstacle_std))
     away = np.zeros(len(to_drones))
@@ -103,7 +129,7 @@ def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_ra
         moving = np.einsum('ij,ij->i', np.asarray(others_velocity, dtype=float)[others, :2],
                            toward)
         if velocity_std is not None:
-            moving = moving - params.sigmas * np.asarray(velocity_std, dtype=float)[others]
+            moving = moving - sigmas * np.asarray(velocity_std, dtype=float)[others]
         away = np.maximum(0.0, moving)
     bound = np.concatenate([
         np.maximum(0.0, params.gain * (to_drones - margin_drones)) + away,

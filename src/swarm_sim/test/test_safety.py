@@ -12,7 +12,7 @@ PARAMS = SafetyParams(gain=2.0)   # the arithmetic of the tests below is written
 
 
 def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle_std=None,
-             params=None, others_velocity=None, velocity_std=None):
+             params=None, others_velocity=None, velocity_std=None, goal=None):
     """Shield drone 0 at the origin against drones 1.. at ``others`` (K, 2).
 
     ``others_velocity`` (K, 2) and ``velocity_std`` (K,) their perceived velocities.
@@ -31,7 +31,7 @@ def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle
     velocity_std = None if velocity_std is None else np.r_[0.0, velocity_std]
     return shield(np.asarray(velocity, dtype=float), 0, OWN, ids, position, centres, radii,
                   (std, obstacle_std), PARAMS if params is None else params,
-                  others_velocity=velocity_of, velocity_std=velocity_std)
+                  others_velocity=velocity_of, velocity_std=velocity_std, goal=goal)
 
 
 def test_off_is_an_exact_pass_through():
@@ -120,8 +120,31 @@ def test_a_neighbour_on_top_of_the_drone_gives_no_direction_and_is_skipped():
     np.testing.assert_array_equal(shielded([0.3, 0.0], [[0.0, 0.0]]), [0.3, 0.0])
 
 
+def test_near_the_goal_the_margin_hands_over_to_fewer_sigmas():
+    # A neighbour 0.7 m ahead, its estimate 0.35 m uncertain: 2 sigmas make a 0.95 m margin,
+    # so no closing in at all; within 0.75 m of the goal, 1 sigma (0.6 m) leaves
+    # gain * 0.1 = 0.2 m/s of it; 0.9 m from it, 1.2 sigmas (0.67 m) leave 0.06 m/s; twice
+    # 0.75 m out it is 2 sigmas again.
+    params = SafetyParams(gain=2.0, handover_radius=0.75, handover_sigmas=1.0)
+    ahead, std = [[0.7, 0.0]], np.array([0.35])
+    assert shielded([1.0, 0.0], ahead, std, params=params)[0] == pytest.approx(0.0, abs=1e-12)
+    for goal, closing in (([0.5, 0.0], 0.2), ([1.5, 0.0], 0.0), ([0.9, 0.0], 0.06)):
+        out = shielded([1.0, 0.0], ahead, std, params=params, goal=goal)
+        assert out[0] == pytest.approx(closing, abs=1e-9), goal
+    assert params.sigmas_at(0.3) == 1.0 and params.sigmas_at(1.125) == 1.5
+    assert params.sigmas_at(2.0) == params.sigmas_at(None) == 2.0
+    # Without a hand-over radius the goal changes nothing.
+    never = SafetyParams(gain=2.0, handover_radius=0.0)
+    plain = shielded([1.0, 0.0], ahead, std, goal=[0.5, 0.0], params=never)
+    np.testing.assert_array_equal(plain, shielded([1.0, 0.0], ahead, std, params=never))
+    # Without noise (stds 0) the hand-over changes nothing either.
+    np.testing.assert_array_equal(shielded([1.0, 0.0], ahead, goal=[0.5, 0.0], params=params),
+                                  shielded([1.0, 0.0], ahead, params=never))
+
+
 @pytest.mark.parametrize('changes, message', [
-    ({'distance': -0.1}, 'distance must be'), ({'sigmas': float('nan')}, 'sigmas must be'),
+    ({'distance': -0.1}, 'distance must be'), ({'handover_sigmas': -1.0}, 'handover_sigmas'),
+    ({'sigmas': float('nan')}, 'sigmas must be'),
     ({'gain': 0.0}, 'gain must be'), ({'obstacle_distance': float('inf')}, 'obstacle_distance'),
 ])
 def test_bad_safety_settings_are_refused(changes, message):
