@@ -61,10 +61,13 @@ def test_controller_suffixes_parse_in_either_order():
 
 
 def test_the_shield_keeps_the_noisy_swarm_apart_at_sigma_0_8(tmp_path):
-    """Issue 7's target in small: with the filter, gnn_noise touches in 5 of these 10 trials;
-    shielded as well, in 1 (20 trials: 13 and 2)."""
+    """Issues 7 and 18 in small, seeds 0-9 (chosen on by neither): with the filter, gnn_noise
+    touches in 5 of these 10 trials; the recommended configuration for noise, gnn_robust with
+    the filter and the shield (its hand-over included), in none (2026-12-18; 3 of 40 on the
+    held-out seeds of docs/noise.md). gnn_noise+kf+shield touched in 2 of the 10 with the
+    hand-over, 1 without (20 trials: 2)."""
     out = tmp_path / 'sweep'
-    result = experiment('noise-sweep', '--controllers', 'gnn_noise+kf', 'gnn_noise+kf+shield',
+    result = experiment('noise-sweep', '--controllers', 'gnn_noise+kf', 'gnn_robust+kf+shield',
                         '--sigmas', '0.8', '--trials', '10', '--output', str(out))
     assert result.returncode == 0, result.stderr
     collided = {}

@@ -390,7 +390,7 @@ class BoidsPolicy:
         self.params = params
 
     def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
-                obstacle_mask: Optional[np.ndarray] = None):
+                obstacle_mask: Optional[np.ndarray] = None, others_std=None):
         """
         Velocity setpoint for B agents, each seeing up to K other agents.
 
@@ -402,6 +402,8 @@ class BoidsPolicy:
             obstacles: (B, M, dim) obstacle centres [m].
             obstacle_radii: (B, M) obstacle radii [m].
             obstacle_mask: optional (B, M) bool, True for present obstacles.
+            others_std: the estimates' uncertainty the GNN policy may take; the Boids rules
+                have no use for it (ignored).
 
         Returns:
             (B, dim) velocity setpoint v_own + a dt clipped to max_speed [m/s]. Identical to

@@ -11,10 +11,18 @@ learner fly and the expert label what it visits. Each round:
    in-process through the PID and the physics, with the per-drone pipeline the controller node
    uses (``swarm_sim.episode.run_episode``: relay, filter, policy, shield, clip);
 2. at every controller tick the Boids expert labels each drone's view: the velocity setpoint
-   it would command from the same inputs (``BoidsPolicy.command``);
+   it would command from the *true* state (``BoidsPolicy.command`` on the drone's inputs built
+   from the truth, not from what the learner perceives);
 3. the labels join those of earlier rounds, and the learner trains on all of them (plus
    single-step windows of its demonstrations, so that it does not forget them) for
    ``epochs_per_round`` epochs.
+
+Under perception noise (``noise_sigmas``: the episodes of a round take these sigmas in turn)
+this is privileged-expert imitation: the learner flies on the relay's noisy observations,
+filtered (``filter``, the controller node's ``filter_sigma`` set to the episode's sigma) and
+shielded (``shield``) as it would fly in a noisy deployment, while its labels stay those of an
+expert that sees the truth. It learns what to command from a noisy view, not to copy the
+expert's reaction to noise. Without noise the two views are the same.
 
 The closed-loop error of a round is the learner's mean squared command error against the
 expert's labels on the states it visited itself, in (m/s)^2. Writes the checkpoint,
@@ -22,7 +30,7 @@ expert's labels on the states it visited itself, in (m/s)^2. Writes the checkpoi
 """
 
 import argparse
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 import json
 import math
 from pathlib import Path
@@ -52,7 +60,13 @@ class DaggerConfig:
     episodes_per_round: int = 96
     seed_offset: int = 0       # first seed: the train range's start + seed_offset
     duration_s: float = 0.0    # episode length [s]; 0: the scenario's
+    noise_sigmas: list = field(default_factory=lambda: [0.0])  # perception noise, in turn
+    filter: bool = True        # filter noisy observations (Kalman, assuming the sigma)
+    uncertainty: bool = False  # give the learner the filter's std per neighbour as an input
+    size_per_sigma: float = 0.0  # [m per m of sigma] the expert's boid size grows with noise
+    slow_per_sigma: float = 0.0  # [m/s per m of sigma] the expert's max speed falls with it
     shield: bool = False       # fly with the safety shield after the learner, as --shield does
+    safety: dict = field(default_factory=dict)  # SafetyParams fields changed for those flights
     label_shield: bool = False  # label with the expert's command after the safety shield
     epochs_per_round: int = 4
     batch_size: int = 256
@@ -73,8 +87,21 @@ class DaggerConfig:
                      'workers', 'threads'):
             if getattr(cfg, name) < 1:
                 raise ValueError(f'{name} must be >= 1, got {getattr(cfg, name)}')
-        if cfg.seed_offset < 0 or cfg.demo_batch_size < 0 or cfg.duration_s < 0:
-            raise ValueError('seed_offset, demo_batch_size and duration_s must be >= 0')
+        if (cfg.seed_offset < 0 or cfg.demo_batch_size < 0 or cfg.duration_s < 0
+                or not cfg.size_per_sigma >= 0 or not cfg.slow_per_sigma >= 0):
+            raise ValueError('seed_offset, demo_batch_size, duration_s, size_per_sigma and '
+                             'slow_per_sigma must be >= 0')
+        sigmas = cfg.noise_sigmas
+        if (not isinstance(sigmas, list) or not sigmas
+                or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0
+                           for x in sigmas)):
+            raise ValueError(f'noise_sigmas must be a list of numbers >= 0, got {sigmas!r}')
+        cfg.noise_sigmas = [float(x) for x in sigmas]
+        from swarm_sim.safety import SafetyParams
+        try:
+            SafetyParams(**cfg.safety)
+        except TypeError as error:
+            raise ValueError(f'safety: {error}') from None
         if not cfg.model or not cfg.out:
             raise ValueError('give --model (the learner to start from) and --out')
         return cfg
@@ -89,6 +116,9 @@ class LabellingPolicy:
     would see in flight (filtered, and later shielded and clipped by the same code). With
     ``label_safety`` (:class:`swarm_sim.safety.SafetyParams`) the label is the expert's command
     after the safety shield, so the learner learns to keep the shield's margins itself.
+
+    The episode runner hands it the truth before each command (:meth:`see_truth`); the label
+    is then the expert's command from the truth, the learner's input the view it flies on.
     """
 
     def __init__(self, learner, expert, label_safety=None):
@@ -96,6 +126,7 @@ class LabellingPolicy:
         self.expert = expert
         self.label_safety = label_safety
         self.samples = []
+        self._truth_label = None
 
     def _shielded(self, label, own, others, others_mask, obstacles, obstacle_radii):
         from swarm_sim.safety import shield
@@ -114,16 +145,37 @@ class LabellingPolicy:
                             obstacle_radii[b], std, self.label_safety, others_velocity=velocity)
         return out
 
-    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):
-        """Return the learner's command; keep the view and the expert's label."""
+    def _label(self, own, others, others_mask, goal, obstacles, obstacle_radii):
         label = self.expert.command(own, others, others_mask, goal, obstacles, obstacle_radii)
         if self.label_safety is not None:
             label = self._shielded(label, own, others, others_mask, obstacles, obstacle_radii)
-        cmd = self.learner.command(own, others, others_mask, goal, obstacles, obstacle_radii)
+        return label
+
+    def see_truth(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                  others_std=None):
+        """Label the next :meth:`command` from these inputs, built from the true state."""
+        self._truth_label = self._label(own, others, others_mask, goal, obstacles,
+                                        obstacle_radii)
+
+    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                others_std=None):
+        """Return the learner's command; keep the view and the expert's label.
+
+        The label is the one :meth:`see_truth` made for this call, else the expert's command
+        from the same view. ``others_std`` (B, K, 2), the view's uncertainty, goes to the
+        learner and is kept after each sample's others (columns 4 and 5).
+        """
+        label, self._truth_label = self._truth_label, None
+        if label is None:
+            label = self._label(own, others, others_mask, goal, obstacles, obstacle_radii)
+        cmd = self.learner.command(own, others, others_mask, goal, obstacles, obstacle_radii,
+                                   others_std=others_std)
+        rows = np.asarray(others, np.float32)
+        if others_std is not None:
+            rows = np.concatenate([rows, np.asarray(others_std, np.float32)], axis=-1)
         for b in range(len(own)):
             keep = np.asarray(others_mask[b], bool)
-            self.samples.append((np.asarray(own[b], np.float32),
-                                 np.asarray(others[b], np.float32)[keep],
+            self.samples.append((np.asarray(own[b], np.float32), rows[b][keep],
                                  np.asarray(goal[b], np.float32),
                                  np.asarray(obstacles[b], np.float32),
                                  np.asarray(obstacle_radii[b], np.float32),
@@ -134,11 +186,13 @@ class LabellingPolicy:
 
 def fly_and_label(task):
     """Fly one episode with the learner at ``path``; return (samples, episode stats)."""
-    path, expert_name, seed, duration, shield, threads, label_shield = task
+    (path, expert_name, seed, duration, shield, threads, label_shield, sigma, filtered,
+     size_per_sigma, slow_per_sigma, safety) = task
     torch.set_num_threads(threads)
     from boids_expert.policy import make_policy
     from swarm_gnn_controller.policy import GnnPolicy
     from swarm_sim.episode import run_episode
+    from swarm_sim.noise import NoiseParams
     from swarm_sim.procedural import generate_scenario
     from swarm_sim.safety import SafetyParams
 
@@ -147,14 +201,27 @@ def fly_and_label(task):
         cache.update(path=path, learner=GnnPolicy.from_checkpoint(path))
     if cache.get('expert_name') != expert_name:
         cache.update(expert_name=expert_name, expert=make_policy(expert_name))
+    expert = cache['expert']
+    if sigma > 0 and (size_per_sigma > 0 or slow_per_sigma > 0):
+        # The noisier the view, the wider apart and the slower the labels keep the swarm: an
+        # expert whose commands a learner can follow from what it perceives.
+        from dataclasses import replace
+
+        from boids_expert.policy import BoidsPolicy
+        params = expert.params
+        expert = BoidsPolicy(replace(
+            params, size=params.size + size_per_sigma * sigma,
+            max_speed=max(0.2 * params.max_speed, params.max_speed - slow_per_sigma * sigma)))
     scenario = generate_scenario(seed)
     if duration:
         scenario = scenario.replace(duration_s=duration)
-    policy = LabellingPolicy(cache['learner'], cache['expert'],
+    policy = LabellingPolicy(cache['learner'], expert,
                              SafetyParams() if label_shield else None)
-    result = run_episode(scenario, policy, safety=SafetyParams() if shield else None)
+    result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma),
+                         filter_sigma=sigma if filtered else 0.0,
+                         safety=SafetyParams(**safety) if shield else None)
     m = result.metrics
-    stats = {'seed': seed, 'n_drones': scenario.n_drones,
+    stats = {'seed': seed, 'sigma': sigma, 'n_drones': scenario.n_drones,
              'n_obstacles': len(scenario.obstacles), 'collisions': m['collisions'],
              'drones_at_goal': m['drones_at_goal'],
              'all_at_goal': m['drones_at_goal'] == scenario.n_drones}
@@ -166,8 +233,9 @@ def fly_and_label(task):
 class LabelledViews:
     """Aggregated single-drone views and the expert's labels, as padded tensors.
 
-    own (S, 4), others (S, K, 4) + mask (S, K), goal (S, 2), obstacles (S, M, 2), radii and
-    mask (S, M), label (S, 2) the expert's velocity command [m/s], cmd (S, 2) the learner's.
+    own (S, 4), others (S, K, 4, or 6 with the view's stds) + mask (S, K), goal (S, 2),
+    obstacles (S, M, 2), radii and mask (S, M), label (S, 2) the expert's velocity command
+    [m/s], cmd (S, 2) the learner's.
     """
 
     def __init__(self):
@@ -185,13 +253,14 @@ class LabelledViews:
         k = max((len(s[1]) for s in self.parts), default=0)
         m = max((len(s[3]) for s in self.parts), default=0)
         n = len(self.parts)
-        others = np.zeros((n, k, 4), np.float32)
+        width = max((s[1].shape[-1] for s in self.parts), default=4)
+        others = np.zeros((n, k, width), np.float32)
         others_mask = np.zeros((n, k), bool)
         obstacles = np.zeros((n, m, 2), np.float32)
         radii = np.zeros((n, m), np.float32)
         obstacle_mask = np.zeros((n, m), bool)
         for i, (_, o, _, obs, r, _, _) in enumerate(self.parts):
-            others[i, :len(o)], others_mask[i, :len(o)] = o, True
+            others[i, :len(o), :o.shape[-1]], others_mask[i, :len(o)] = o, True
             obstacles[i, :len(obs)], radii[i, :len(obs)], obstacle_mask[i, :len(obs)] = \
                 obs, r, True
         stack = {name: np.stack([s[j] for s in self.parts]) for j, name in
@@ -223,8 +292,10 @@ def closed_loop_error(samples: list) -> float:
 # ----------------------------------------------------------------------------- loop
 
 def _fly_round(path, cfg: DaggerConfig, seeds: list, pool, bar=None):
-    tasks = [(str(path), cfg.expert, s, cfg.duration_s, cfg.shield, 1, cfg.label_shield)
-             for s in seeds]
+    sigmas = cfg.noise_sigmas
+    tasks = [(str(path), cfg.expert, s, cfg.duration_s, cfg.shield, 1, cfg.label_shield,
+              sigmas[k % len(sigmas)], cfg.filter, cfg.size_per_sigma, cfg.slow_per_sigma,
+              cfg.safety) for k, s in enumerate(seeds)]
     results = pool.imap_unordered(fly_and_label, tasks) if pool else map(fly_and_label, tasks)
     samples, stats = [], []
     for part, st in results:
@@ -236,11 +307,16 @@ def _fly_round(path, cfg: DaggerConfig, seeds: list, pool, bar=None):
     return samples, stats
 
 
-def _summary(stats: list) -> dict:
+def _summary(stats: list, by_sigma: bool = True) -> dict:
     n = len(stats)
-    return {'episodes': n,
-            'contact_free': sum(s['collisions'] == 0 for s in stats) / n,
-            'all_at_goal': sum(bool(s['all_at_goal']) for s in stats) / n}
+    out = {'episodes': n,
+           'contact_free': sum(s['collisions'] == 0 for s in stats) / n,
+           'all_at_goal': sum(bool(s['all_at_goal']) for s in stats) / n}
+    sigmas = sorted({s['sigma'] for s in stats})
+    if by_sigma and len(sigmas) > 1:   # the same shares per noise level
+        out['by_sigma'] = {f'{x:g}': _summary([s for s in stats if s['sigma'] == x], False)
+                           for x in sigmas}
+    return out
 
 
 def _train_round(dyn, opt, views: LabelledViews, demos, cfg: DaggerConfig, rng, device,
@@ -289,6 +365,9 @@ def dagger(cfg: DaggerConfig) -> dict:
     device = resolve_device(cfg.device)
     start = load_checkpoint(cfg.model, device=device)
     dyn = start.dynamics.to(device)
+    if cfg.uncertainty and not dyn.features.uncertainty:
+        from swarm_gnn_controller.dynamics import with_uncertainty
+        dyn = with_uncertainty(dyn)
     for p in dyn.parameters():
         p.requires_grad_(True)
     demos = None
@@ -401,6 +480,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--epochs-per-round', type=int, default=None)
     p.add_argument('--duration', dest='duration_s', type=float, default=None,
                    help="episode length [s] (default: the scenario's 15 s)")
+    p.add_argument('--noise-sigmas', nargs='+', type=float, default=None, metavar='SIGMA',
+                   help='perception noise sigmas the learner flies at, one per episode in turn '
+                        '(labels stay those of the expert on the truth; default 0)')
+    p.add_argument('--uncertainty', action='store_true', default=None,
+                   help="give the learner the filter's uncertainty about each neighbour as an "
+                        'input (a model without that input gets it, with zero weights at first)')
+    p.add_argument('--size-per-sigma', type=float, default=None, metavar='M',
+                   help="grow the expert's boid size (its separation distance) by M metres per "
+                        "metre of the episode's noise sigma, so that the labels keep a noisy "
+                        'swarm wider apart (default 0: the same expert at every sigma)')
+    p.add_argument('--slow-per-sigma', type=float, default=None, metavar='V',
+                   help="lower the expert's max speed by V m/s per metre of the episode's sigma "
+                        '(at least a fifth of it is kept; default 0)')
+    p.add_argument('--no-filter', dest='filter', action='store_false', default=None,
+                   help='fly on the raw noisy observations (default: Kalman-filtered)')
     p.add_argument('--shield', action='store_true', default=None,
                    help='fly with the safety shield after the learner')
     p.add_argument('--label-shield', action='store_true', default=None,

@@ -5,6 +5,7 @@ and target normalisation, and integration ``s(t+1) = s(t) + delta`` (the thesis'
 predicts the change of each boid's state ``[x, y, vx, vy]`` over one step of 0.2 s).
 """
 
+from dataclasses import replace
 from typing import Optional
 
 import torch
@@ -17,6 +18,7 @@ from swarm_gnn_controller.graph import (
     FeatureConfig,
     from_frame,
     Graph,
+    STD_COLUMNS,
     to_frame,
     World,
 )
@@ -136,3 +138,27 @@ class GnnDynamics(nn.Module):
             return {'mean': n.mean.tolist(), 'std': n.std.tolist()}
         return {'node': pair(self.node_norm), 'delta': pair(self.delta_norm),
                 'edge': {k: pair(self.edge_norm[k]) for k in self.model_config.kinds}}
+
+
+def with_uncertainty(dynamics: GnnDynamics) -> GnnDynamics:
+    """Return a copy of ``dynamics`` whose boid edges also take the senders' uncertainty.
+
+    The new inputs (``FeatureConfig.uncertainty``: position and velocity std [m, m/s]) enter
+    with zero weights and unit normalisation, so the copy predicts exactly what ``dynamics``
+    does until it is trained (fine-tuning under noise, ``dagger --uncertainty``).
+    """
+    features = replace(dynamics.features, uncertainty=True)
+    model = model_config_for(features, **{
+        k: getattr(dynamics.model_config, k)
+        for k in ('edge_hidden', 'aggregate_hidden', 'node_hidden', 'aggregation')})
+    out = GnnDynamics(features, model).to(next(dynamics.parameters()).device)
+    state = dynamics.state_dict()
+    extra = STD_COLUMNS
+    weight = state['net.messages.boid.edge.weight']
+    state['net.messages.boid.edge.weight'] = torch.cat(
+        [weight, weight.new_zeros(weight.shape[0], extra)], dim=1)
+    for name, fill in (('mean', 0.0), ('std', 1.0)):
+        key = f'edge_norm.boid.{name}'
+        state[key] = torch.cat([state[key], state[key].new_full((extra,), fill)])
+    out.load_state_dict(state)
+    return out

@@ -17,6 +17,11 @@ whole scene in the plane, exactly, whatever its weights. Distances to the goal a
 obstacles are clipped at ``far_clip`` so that a goal far outside the training distribution
 still gives a bounded, meaningful input ("the goal is far, in this direction").
 
+With ``uncertainty`` each boid edge also carries how uncertain the receiver is about that
+sender: the standard deviations of its position [m] and velocity [m/s] estimates (the
+observation filter's, ``swarm_sim.perception``; 0 for a perfect view). Sender rows then have
+``2d + 2`` columns, ``[position, velocity, position std, velocity std]``.
+
 Shapes: ``B`` swarms (or drones, for local views), ``N`` receivers, ``K`` senders of one kind,
 ``d`` spatial dimension, states are ``[position (d), velocity (d)]`` in [m] and [m/s].
 """
@@ -32,6 +37,7 @@ EDGE_KINDS = ('goal', 'obstacle', 'boid')
 FRAMES = ('world', 'goal')
 _EPS = 1e-6
 _MIN_SPEED = 0.05  # [m/s] below this the heading-frame features fade out
+STD_COLUMNS = 2    # [position std, velocity std] of a sender, with ``uncertainty``
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,8 @@ class FeatureConfig:
         frame: ``'world'`` (vectors as they are) or ``'goal'`` (every vector rotated into the
             receiver's goal frame, x towards the goal; needs dim 2; the goal direction of a
             receiver on the goal itself is +x of the world).
+        uncertainty: also give boid edges the receiver's uncertainty about the sender
+            (standard deviations of its position and velocity estimates).
 
     """
 
@@ -62,6 +70,7 @@ class FeatureConfig:
     dt: float = 0.2
     heading_frame: bool = False
     frame: str = 'world'
+    uncertainty: bool = False
 
     def __post_init__(self):
         """Refuse unknown output kinds and frames and non-positive sizes."""
@@ -87,7 +96,23 @@ class FeatureConfig:
         """Return the size of the edge feature vector of each edge kind."""
         d = self.dim
         h = 2 if self.heading_frame else 0
-        return {'goal': 2 * d + 1 + h, 'obstacle': 2 * d + 2 + h, 'boid': 3 * d + 1}
+        u = STD_COLUMNS if self.uncertainty else 0
+        return {'goal': 2 * d + 1 + h, 'obstacle': 2 * d + 2 + h, 'boid': 3 * d + 1 + u}
+
+    def sender_columns(self, others: torch.Tensor, std: Optional[torch.Tensor] = None):
+        """Return sender rows (..., K, 2d) with the columns these features need.
+
+        With ``uncertainty``: ``std`` (..., K, 2) appended, zeros where it is None (a perfect
+        view), rows that already carry it kept; without: the state columns only.
+        """
+        width = 2 * self.dim
+        if not self.uncertainty:
+            return others[..., :width]
+        if others.shape[-1] == width + STD_COLUMNS:
+            return others
+        if std is None:
+            std = others.new_zeros(others.shape[:-1] + (STD_COLUMNS,))
+        return torch.cat([others[..., :width], std.to(others.dtype)], dim=-1)
 
     def to_dict(self) -> dict:
         """Return a plain dict (for checkpoints)."""
@@ -182,7 +207,8 @@ def _edge_sets(
         cfg: feature configuration.
         recv: (B, N, 2d) receiver states.
         recv_mask: (B, N) receivers present.
-        boid_senders: (B, N or 1, K, 2d) sender boid states as seen by each receiver.
+        boid_senders: (B, N or 1, K, 2d) sender boid states as seen by each receiver
+            (2d + 2 columns with ``cfg.uncertainty``: the stds follow the state).
         boid_sender_mask: (B, N, K) sender present and not the receiver itself.
         world: static entities (radii and masks are used from here).
         goal_pos: (B, N or 1, 1, d) goal position as seen by each receiver.
@@ -194,6 +220,8 @@ def _edge_sets(
     rp = recv[..., None, :d]  # (B, N, 1, d)
     rv = recv[..., None, d:]
     rmask = recv_mask[:, :, None]
+    boid_std = boid_senders[..., 2 * d:]    # empty without cfg.uncertainty
+    boid_senders = boid_senders[..., :2 * d]
     if frame is not None:   # every vector in the receiver's goal frame (B, N, 2, 2)
         rp, rv = torch.zeros_like(rp), to_frame(rv, frame)
         goal_pos = to_frame(goal_pos - recv[..., None, :d], frame)
@@ -224,7 +252,8 @@ def _edge_sets(
 
     rel, dist, unit = _relative(rp, boid_senders[..., :d])
     relvel = boid_senders[..., d:] - rv
-    boid_f = torch.cat([rel, unit, dist, relvel], dim=-1)
+    boid_f = torch.cat([rel, unit, dist, relvel,
+                        boid_std.expand(*rel.shape[:-1], boid_std.shape[-1])], dim=-1)
     boid_m = rmask & boid_sender_mask & (dist[..., 0] < cfg.sensing_radius)
 
     return {
@@ -272,10 +301,14 @@ def build_swarm_graph(
     sender_mask = boid_mask[:, None, :] & ~eye  # (B, N, N)
     if noise_sigma > 0.0:
         senders = _perceive(boids[:, None].expand(b, n, n, 2 * d), noise_sigma, generator)
+        if cfg.uncertainty:   # raw noise, unfiltered: the stds are the noise's
+            senders = cfg.sender_columns(senders, torch.full(
+                senders.shape[:-1] + (STD_COLUMNS,), noise_sigma, dtype=senders.dtype,
+                device=senders.device))
         goal = _perceive(world.goal[:, None, None].expand(b, n, 1, d), noise_sigma, generator)
         obst = _perceive(world.obstacles[:, None].expand(b, n, m, d), noise_sigma, generator)
     else:
-        senders = boids[:, None]
+        senders = cfg.sender_columns(boids[:, None])
         goal = world.goal[:, None, None]
         obst = world.obstacles[:, None]
     return _graph(cfg, boids, boid_mask, senders, sender_mask, world, goal, obst)
@@ -293,7 +326,8 @@ def build_local_graph(
     Args:
         cfg: feature configuration.
         own: (B, 2d) the drone's own state [m, m/s].
-        others: (B, K, 2d) perceived states of the other drones.
+        others: (B, K, 2d) perceived states of the other drones (2d + 2 columns: with the
+            stds of those estimates; see :meth:`FeatureConfig.sender_columns`).
         others_mask: (B, K) bool, True for valid rows.
         world: goal and obstacles as perceived by the drone.
 
@@ -304,7 +338,8 @@ def build_local_graph(
     """
     recv = own[:, None]
     recv_mask = torch.ones(own.shape[0], 1, dtype=torch.bool, device=own.device)
-    return _graph(cfg, recv, recv_mask, others[:, None], others_mask[:, None], world,
+    return _graph(cfg, recv, recv_mask, cfg.sender_columns(others)[:, None],
+                  others_mask[:, None], world,
                   world.goal[:, None, None], world.obstacles[:, None])
 
 

@@ -66,20 +66,25 @@ class GnnPolicy:
         dtype = ref.dtype if np.issubdtype(np.asarray(ref).dtype, np.floating) else np.float32
         return result.cpu().numpy().astype(dtype, copy=False)
 
-    def _local_delta(self, own_t, others, others_mask, goal, obstacles, obstacle_radii):
+    def _local_delta(self, own_t, others, others_mask, goal, obstacles, obstacle_radii,
+                     others_std=None):
+        others = self.dynamics.features.sender_columns(
+            self._tensor(others), None if others_std is None else self._tensor(others_std))
         return self.dynamics.local_delta(
-            own_t, self._tensor(others),
+            own_t, others,
             torch.as_tensor(others_mask, dtype=torch.bool, device=self.device),
             self._world(goal, obstacles, obstacle_radii))
 
-    def predict_delta(self, own, others, others_mask, goal, obstacles, obstacle_radii):
+    def predict_delta(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                      others_std=None):
         """Return the predicted state change (B, 2d) of each drone [m, m/s] over ``dt``."""
         with torch.inference_mode():
             delta = self._local_delta(self._tensor(own), others, others_mask, goal, obstacles,
-                                      obstacle_radii)
+                                      obstacle_radii, others_std)
         return self._like(delta, own)
 
-    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):
+    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                others_std=None):
         """Return velocity setpoints (B, d) [m/s] for B drones from their local views.
 
         Args:
@@ -90,6 +95,9 @@ class GnnPolicy:
             goal: (B, d) perceived goal position [m].
             obstacles: (B, M, d) perceived obstacle centres [m].
             obstacle_radii: (B, M) obstacle radii [m].
+            others_std: optional (B, K, 2) standard deviations of the ``others`` estimates,
+                [position (m), velocity (m/s)] (``swarm_sim.perception``): an input of models
+                with ``FeatureConfig.uncertainty`` (None: a perfect view), ignored by others.
 
         Returns:
             NumPy array (or tensor, if ``own`` is one) of shape (B, d): ``v + delta_v``.
@@ -99,7 +107,7 @@ class GnnPolicy:
         with torch.inference_mode():
             own_t = self._tensor(own)
             delta = self._local_delta(own_t, others, others_mask, goal, obstacles,
-                                      obstacle_radii)
+                                      obstacle_radii, others_std)
             cmd = own_t[:, d:] + self._clip(delta[:, d:])
         return self._like(cmd, own)
 

@@ -52,6 +52,61 @@ def test_labelling_policy_flies_the_learner_and_keeps_the_experts_command():
     assert not np.allclose(label, flown)  # two different presets: a real label
 
 
+def test_under_noise_the_learner_flies_its_noisy_view_and_is_labelled_from_the_truth():
+    """Privileged imitation, the data path: inputs are what the learner saw, labels the truth's."""
+    from swarm_sim.control import policy_inputs
+    from swarm_sim.episode import run_episode
+    from swarm_sim.noise import NoiseParams
+    from swarm_sim.procedural import generate_scenario
+    from swarm_sim.safety import SafetyParams
+    from swarm_sim.world import world_arrays
+
+    learner, expert = make_policy('default'), make_policy('general_fast')
+    policy = dagger.LabellingPolicy(learner, expert)
+    scenario = generate_scenario(2_000_000).replace(duration_s=3.0)
+    sigma = 0.8
+    result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma), filter_sigma=sigma,
+                         safety=SafetyParams())
+    n, every = scenario.n_drones, scenario.pid_steps_per_ctrl
+    ids, world = np.arange(n), world_arrays(scenario)
+    assert len(policy.samples) == n * (round(3.0 * scenario.ctrl_hz))
+    view_error, label_change, stds = [], [], []
+    for j, (own, others, goal, obstacles, radii, label, flown) in enumerate(policy.samples):
+        tick, i = divmod(j, n)
+        position, velocity = result.position[tick * every], result.velocity[tick * every]
+        truth = policy_inputs(i, np.r_[position[i, :2], velocity[i, :2]], ids, position,
+                              velocity, world.goal, world.obstacle_centres, world.obstacle_radii)
+        np.testing.assert_allclose(own, truth['own'][0], atol=1e-6)      # own state: exact
+        # The label is the expert's command from the truth ...
+        np.testing.assert_allclose(label, expert.command(**truth)[0], atol=1e-5)
+        # ... the input the learner's noisy, filtered view, which it flew on.
+        view_error.append(np.abs(others[:, :2] - truth['others'][0][:, :2]).mean())
+        # The learner's input keeps the filter's uncertainty about each neighbour.
+        assert others.shape[1] == 6 and np.all(others[:, 4:] > 0)
+        stds.append(others[:, 4].mean())
+        seen = {'own': own[None], 'others': others[None, :, :4],
+                'others_std': others[None, :, 4:],
+                'others_mask': np.ones((1, len(others)), bool), 'goal': goal[None],
+                'obstacles': obstacles[None], 'obstacle_radii': radii[None]}
+        np.testing.assert_allclose(flown, learner.command(**seen)[0], atol=1e-5)
+        label_change.append(np.linalg.norm(label - expert.command(**seen)[0]))
+    assert 0.1 < np.mean(view_error) < sigma       # filtered: off, but less than the noise
+    assert 0.1 < np.mean(stds) < sigma             # and the filter says by about how much
+    assert np.mean(label_change) > 0.05            # a label from the view would differ
+
+
+def test_noise_sigmas_take_turns_and_bad_ones_are_refused(capsys):
+    cfg = dagger.DaggerConfig.from_sources(None, {'model': 'm', 'out': 'o.pt',
+                                                  'noise_sigmas': [0, 0.8]})
+    assert cfg.noise_sigmas == [0.0, 0.8] and all(isinstance(x, float) for x in cfg.noise_sigmas)
+    assert dagger.main(['--model', 'gnn_clean', '--out', '/tmp/x.pt', '--noise-sigmas',
+                        '-0.1']) == 1
+    assert 'noise_sigmas must be a list of numbers >= 0' in capsys.readouterr().err
+    with pytest.raises(ValueError, match='safety: .*unexpected keyword'):
+        dagger.DaggerConfig.from_sources(None, {'model': 'm', 'out': 'o.pt',
+                                                'safety': {'handover': 1.0}})
+
+
 def test_a_dagger_round_lowers_the_closed_loop_error(tiny_problem, tmp_path):
     learner, demos = tiny_problem
     out = tmp_path / 'after.pt'
@@ -68,7 +123,8 @@ def test_a_dagger_round_lowers_the_closed_loop_error(tiny_problem, tmp_path):
     def error(path):
         samples = []
         for seed in seeds:
-            samples += dagger.fly_and_label((str(path), 'scaled', seed, 3.0, False, 1, False))[0]
+            samples += dagger.fly_and_label(
+                (str(path), 'scaled', seed, 3.0, False, 1, False, 0.0, True, 0.0, 0.0, {}))[0]
         return dagger.closed_loop_error(samples)
 
     before, after = error(learner), error(out)

@@ -108,3 +108,31 @@ def test_default_policy_command_rotates_with_the_scene():
         cmd = policy.command(turned_own, turned_others, mask, point(goal), point(obstacles),
                              radii)
         np.testing.assert_allclose(cmd, reference @ turn.T, atol=2e-5)
+
+
+def test_uncertainty_input_starts_neutral_then_is_an_input_of_each_neighbour(tmp_path):
+    """``with_uncertainty``: the same commands until trained; the stds reach the boid edges."""
+    from swarm_gnn_controller.checkpoint import load_checkpoint, save_checkpoint
+    from swarm_gnn_controller.dynamics import with_uncertainty
+
+    dyn = make_dynamics(frame='goal')
+    policy = GnnPolicy(dyn, dt=0.2)
+    wide = GnnPolicy(with_uncertainty(dyn), dt=0.2)
+    assert wide.dynamics.features.uncertainty and not dyn.features.uncertainty
+    boids, _, world = random_swarm(batch=2, n=4, m=1)
+    views = _views(boids, world)
+    std = np.full(views[1].shape[:2] + (2,), 0.35)
+    np.testing.assert_allclose(wide.command(*views, others_std=std), policy.command(*views),
+                               atol=1e-6)
+    # A model without the input ignores the stds; no stds means a perfect view (zeros).
+    np.testing.assert_array_equal(policy.command(*views, others_std=std), policy.command(*views))
+    with torch.no_grad():   # once the std weights are not zero, the commands depend on them
+        wide.dynamics.net.messages['boid'].edge.weight[:, -2:] = 1.0
+    sure, unsure = wide.command(*views), wide.command(*views, others_std=std)
+    np.testing.assert_array_equal(sure, wide.command(*views, others_std=0 * std))
+    assert np.abs(sure - unsure).max() > 1e-3
+    # ... and a checkpoint keeps the input.
+    save_checkpoint(tmp_path / 'u.pt', wide.dynamics, 0.2)
+    again = GnnPolicy.from_checkpoint(tmp_path / 'u.pt')
+    assert load_checkpoint(tmp_path / 'u.pt').dynamics.features.uncertainty
+    np.testing.assert_allclose(again.command(*views, others_std=std), unsure, atol=1e-6)

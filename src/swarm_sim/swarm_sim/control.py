@@ -4,6 +4,7 @@ Keeping it in one place is what makes a lockstep ROS run and an in-process run o
 scenario and seed fly the same trajectories.
 """
 
+import inspect
 import math
 
 import numpy as np
@@ -30,16 +31,19 @@ def clip_speed(velocity, max_speed):
 
 
 def policy_inputs(drone_id, own, ids, position, velocity, goal, obstacle_centres,
-                  obstacle_radii):
+                  obstacle_radii, position_std=None, velocity_std=None):
     """Return the keyword arguments of ``policy.command`` for one drone (batch of one).
 
     ``own`` (4,) the drone's own x, y, vx, vy (perfect); ``ids`` (N,), ``position`` and
     ``velocity`` (N, 3) the observed swarm (the drone's own row is dropped); ``goal`` (3,),
-    ``obstacle_centres`` (M, 3) and ``obstacle_radii`` (M,) the observed world.
+    ``obstacle_centres`` (M, 3) and ``obstacle_radii`` (M,) the observed world;
+    ``position_std`` and ``velocity_std`` (N,) the uncertainty of each row's estimate
+    (:class:`swarm_sim.perception.ObservationFilter`), passed on as ``others_std`` (1, K, 2)
+    when given.
     """
     others = np.asarray(ids) != drone_id
     obs = np.concatenate([position[others, :2], velocity[others, :2]], axis=1)
-    return {
+    inputs = {
         'own': np.asarray(own, dtype=float)[None],
         'others': obs[None],
         'others_mask': np.ones((1, len(obs)), dtype=bool),
@@ -47,6 +51,23 @@ def policy_inputs(drone_id, own, ids, position, velocity, goal, obstacle_centres
         'obstacles': np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[None, :, :2],
         'obstacle_radii': np.asarray(obstacle_radii, dtype=float)[None],
     }
+    if position_std is not None:
+        vstd = np.zeros(len(ids)) if velocity_std is None else velocity_std
+        inputs['others_std'] = np.stack([np.asarray(position_std, dtype=float)[others],
+                                         np.asarray(vstd, dtype=float)[others]], axis=1)[None]
+    return inputs
+
+
+def takes_uncertainty(policy):
+    """Return whether ``policy.command`` takes ``others_std`` (the estimates' uncertainty).
+
+    The GNN and Boids policies do; a policy written before that keyword is handed the inputs
+    it knows.
+    """
+    try:
+        return 'others_std' in inspect.signature(policy.command).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 class SetpointGuard:

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from swarm_sim.control import clip_speed, policy_inputs, SetpointGuard
+from swarm_sim.control import clip_speed, policy_inputs, SetpointGuard, takes_uncertainty
 from swarm_sim.noise import NoiseChannel, NoiseParams
 from swarm_sim.perception import ObservationFilter
 from swarm_sim.physics import DRONE_DRONE, SwarmPhysics
@@ -55,6 +55,11 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     through a :class:`swarm_sim.perception.ObservationFilter` assuming that noise (the
     controller node's ``filter_sigma``); ``safety`` (:class:`swarm_sim.safety.SafetyParams`)
     shields every command (the controller node's ``safety_*`` parameters; default off).
+
+    A ``policy`` with a ``see_truth`` method (a labelling policy for privileged imitation,
+    :class:`swarm_gnn_controller.dagger.LabellingPolicy`) is handed, just before each
+    ``command``, the same drone's inputs built from the true state instead of its noisy,
+    filtered view (same keyword arguments as ``command``). The flight does not depend on it.
     """
     started = time.perf_counter()
     noise = NoiseParams() if noise is None else noise
@@ -76,6 +81,9 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,
                              world.obstacle_centres, world.obstacle_radii)
     reward_every = max(1, round(sc.pid_hz / reward.reward_hz))
+    see_truth = getattr(policy, 'see_truth', None)
+    uncertain = takes_uncertainty(policy)   # hand it the filter's stds per neighbour
+    perfect = (np.zeros(n), np.zeros(n)) if uncertain else ()
     positions, velocities, contacts = [], [], []
     with SwarmPhysics.from_scenario(sc) as physics:
         for k in range(max_step + 1):
@@ -97,11 +105,17 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                         obs.obstacle_centres)
                     own = np.array([state.position[i, 0], state.position[i, 1],
                                     state.velocity[i, 0], state.velocity[i, 1]])
+                    if see_truth is not None:
+                        see_truth(**policy_inputs(i, own, ids, state.position, state.velocity,
+                                                  world.goal, world.obstacle_centres,
+                                                  world.obstacle_radii, *perfect))
+                    std = ((filters[i].position_std()[0], filters[i].velocity_std())
+                           if uncertain else ())
                     v = policy.command(**policy_inputs(
-                        i, own, ids, *seen, world.obstacle_radii))[0]
+                        i, own, ids, *seen, world.obstacle_radii, *std))[0]
                     v = shield(v, i, own, ids, seen[0], seen[3], world.obstacle_radii,
                                filters[i].position_std(), safety, others_velocity=seen[1],
-                               velocity_std=filters[i].velocity_std())
+                               velocity_std=filters[i].velocity_std(), goal=seen[2])
                     guards[i].set(t_ns, clip_speed(v, loop.ctrl_max_speed))
             rpm = np.empty((n, 4))
             position, quaternion, velocity = (a.tolist() for a in (
