@@ -301,3 +301,27 @@ def test_the_gnn_flies_shielded_by_default(tmp_path, args, shielded):
     result, summary, _ = swarm_up(tmp_path, '--transport', 'inproc', '--duration', '1', *args)
     assert result.returncode == 0, result.stderr
     assert summary['shield'] is shielded
+
+
+def test_recommended_noisy_configuration_flies_a_noisy_episode_without_contact(tmp_path):
+    """docs/noise.md's configuration for noisy perception (gnn_robust, the relays' Kalman filter
+    at the noise's sigma, the shield as the GNN flies by default) on one fixed noisy episode of
+    the deployment scenario at sigma 0.8, through the composed graph in lockstep.
+
+    Seed 601 is one of the tune seeds (600-639) the configuration was chosen on; it flies this
+    episode without contact (in-process: closest pair 0.39 m, 2 of 5 drones inside the 0.75 m
+    tolerance, the others 0.77-1.57 m from the goal). At sigma 0.8 the swarm is kept safe more
+    than packed: docs/noise.md has the held-out figures.
+    """
+    result, summary, states = swarm_up(
+        tmp_path, '--model', 'gnn_robust', '--noise', '0.8', '--filter-sigma', '0.8', '--seed',
+        '601', '--compose')
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert summary['completed'] and summary['late_inputs'] == 0
+    assert summary['shield'] is True and summary['filter_sigma'] == 0.8
+    assert summary['noise']['position_sigma'] == 0.8
+    assert summary['collisions'] == 0, summary['per_drone']
+    start, final = states['position'][0, :, :2], states['position'][-1, :, :2]
+    # Every drone flew at least halfway to the goal (they start 4.2-5.3 m away).
+    assert np.all(np.linalg.norm(final - GOAL, axis=1)
+                  < 0.5 * np.linalg.norm(start - GOAL, axis=1)), final
