@@ -184,11 +184,33 @@ class LabellingPolicy:
         return cmd
 
 
+def expert_at(expert, sigma, cfg: DaggerConfig):
+    """Return the Boids ``expert`` that labels an episode at noise ``sigma``.
+
+    The noisier the view, the wider apart and the slower the labels keep the swarm
+    (``cfg.size_per_sigma``, ``cfg.slow_per_sigma``): an expert whose commands a learner can
+    follow from what it perceives. At sigma 0, or with both at 0, ``expert`` itself.
+    """
+    if sigma <= 0 or (cfg.size_per_sigma <= 0 and cfg.slow_per_sigma <= 0):
+        return expert
+    from dataclasses import replace
+
+    from boids_expert.policy import BoidsPolicy
+    p = expert.params
+    return BoidsPolicy(replace(
+        p, size=p.size + cfg.size_per_sigma * sigma,
+        max_speed=max(0.2 * p.max_speed, p.max_speed - cfg.slow_per_sigma * sigma)))
+
+
 def fly_and_label(task):
-    """Fly one episode with the learner at ``path``; return (samples, episode stats)."""
-    (path, expert_name, seed, duration, shield, threads, label_shield, sigma, filtered,
-     size_per_sigma, slow_per_sigma, safety) = task
-    torch.set_num_threads(threads)
+    """Fly one episode; return (samples, episode stats).
+
+    ``task`` is ``(path, cfg, seed, sigma)``: the learner's checkpoint, the
+    :class:`DaggerConfig` (expert, episode length, filter, shield), the scenario's seed and the
+    episode's noise sigma. One torch thread (the workers fly in parallel).
+    """
+    path, cfg, seed, sigma = task
+    torch.set_num_threads(1)
     from boids_expert.policy import make_policy
     from swarm_gnn_controller.policy import GnnPolicy
     from swarm_sim.episode import run_episode
@@ -199,27 +221,16 @@ def fly_and_label(task):
     cache = fly_and_label.__dict__.setdefault('cache', {})
     if cache.get('path') != path:
         cache.update(path=path, learner=GnnPolicy.from_checkpoint(path))
-    if cache.get('expert_name') != expert_name:
-        cache.update(expert_name=expert_name, expert=make_policy(expert_name))
-    expert = cache['expert']
-    if sigma > 0 and (size_per_sigma > 0 or slow_per_sigma > 0):
-        # The noisier the view, the wider apart and the slower the labels keep the swarm: an
-        # expert whose commands a learner can follow from what it perceives.
-        from dataclasses import replace
-
-        from boids_expert.policy import BoidsPolicy
-        params = expert.params
-        expert = BoidsPolicy(replace(
-            params, size=params.size + size_per_sigma * sigma,
-            max_speed=max(0.2 * params.max_speed, params.max_speed - slow_per_sigma * sigma)))
+    if cache.get('expert_name') != cfg.expert:
+        cache.update(expert_name=cfg.expert, expert=make_policy(cfg.expert))
     scenario = generate_scenario(seed)
-    if duration:
-        scenario = scenario.replace(duration_s=duration)
-    policy = LabellingPolicy(cache['learner'], expert,
-                             SafetyParams() if label_shield else None)
+    if cfg.duration_s:
+        scenario = scenario.replace(duration_s=cfg.duration_s)
+    policy = LabellingPolicy(cache['learner'], expert_at(cache['expert'], sigma, cfg),
+                             SafetyParams() if cfg.label_shield else None)
     result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma),
-                         filter_sigma=sigma if filtered else 0.0,
-                         safety=SafetyParams(**safety) if shield else None)
+                         filter_sigma=sigma if cfg.filter else 0.0,
+                         safety=SafetyParams(**cfg.safety) if cfg.shield else None)
     m = result.metrics
     stats = {'seed': seed, 'sigma': sigma, 'n_drones': scenario.n_drones,
              'n_obstacles': len(scenario.obstacles), 'collisions': m['collisions'],
@@ -293,9 +304,7 @@ def closed_loop_error(samples: list) -> float:
 
 def _fly_round(path, cfg: DaggerConfig, seeds: list, pool, bar=None):
     sigmas = cfg.noise_sigmas
-    tasks = [(str(path), cfg.expert, s, cfg.duration_s, cfg.shield, 1, cfg.label_shield,
-              sigmas[k % len(sigmas)], cfg.filter, cfg.size_per_sigma, cfg.slow_per_sigma,
-              cfg.safety) for k, s in enumerate(seeds)]
+    tasks = [(str(path), cfg, s, sigmas[k % len(sigmas)]) for k, s in enumerate(seeds)]
     results = pool.imap_unordered(fly_and_label, tasks) if pool else map(fly_and_label, tasks)
     samples, stats = [], []
     for part, st in results:

@@ -124,7 +124,7 @@ def test_a_dagger_round_lowers_the_closed_loop_error(tiny_problem, tmp_path):
         samples = []
         for seed in seeds:
             samples += dagger.fly_and_label(
-                (str(path), 'scaled', seed, 3.0, False, 1, False, 0.0, True, 0.0, 0.0, {}))[0]
+                (str(path), dagger.DaggerConfig(expert='scaled', duration_s=3.0), seed, 0.0))[0]
         return dagger.closed_loop_error(samples)
 
     before, after = error(learner), error(out)

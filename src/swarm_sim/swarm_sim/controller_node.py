@@ -237,15 +237,14 @@ class ControllerNode(Node):
         alive = (states.flags & SwarmState.FLAG_ALIVE) > 0
         seen = self.filter(self._states[0] / 1e9, states.ids[alive], states.position[alive],
                            states.velocity[alive], world.goal, world.obstacle_centres)
-        std = ((self.filter.position_std()[0], self.filter.velocity_std())
-               if self._uncertain else ())
+        position_std, velocity_std = self.filter.position_std(), self.filter.velocity_std()
+        std = (position_std[0], velocity_std) if self._uncertain else ()
         velocity = self.policy.command(**policy_inputs(
             self.drone_id, self._own[1], states.ids[alive], *seen, world.obstacle_radii,
             *std))[0]
         velocity = shield(velocity, self.drone_id, self._own[1], states.ids[alive], seen[0],
-                          seen[3], world.obstacle_radii, self.filter.position_std(), self.safety,
-                          others_velocity=seen[1], velocity_std=self.filter.velocity_std(),
-                          goal=seen[2])
+                          seen[3], world.obstacle_radii, position_std, self.safety,
+                          others_velocity=seen[1], velocity_std=velocity_std, goal=seen[2])
         velocity = clip_speed(velocity, self.cfg['max_speed'])
         msg = TwistStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)

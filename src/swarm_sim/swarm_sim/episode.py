@@ -109,13 +109,14 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                         see_truth(**policy_inputs(i, own, ids, state.position, state.velocity,
                                                   world.goal, world.obstacle_centres,
                                                   world.obstacle_radii, *perfect))
-                    std = ((filters[i].position_std()[0], filters[i].velocity_std())
-                           if uncertain else ())
+                    position_std = filters[i].position_std()
+                    velocity_std = filters[i].velocity_std()
+                    std = (position_std[0], velocity_std) if uncertain else ()
                     v = policy.command(**policy_inputs(
                         i, own, ids, *seen, world.obstacle_radii, *std))[0]
                     v = shield(v, i, own, ids, seen[0], seen[3], world.obstacle_radii,
-                               filters[i].position_std(), safety, others_velocity=seen[1],
-                               velocity_std=filters[i].velocity_std(), goal=seen[2])
+                               position_std, safety, others_velocity=seen[1],
+                               velocity_std=velocity_std, goal=seen[2])
                     guards[i].set(t_ns, clip_speed(v, loop.ctrl_max_speed))
             rpm = np.empty((n, 4))
             position, quaternion, velocity = (a.tolist() for a in (
