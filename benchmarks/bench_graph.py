@@ -34,9 +34,9 @@ def hover_worker(n, duration, executor_kind):
     import rclpy
     from rclpy.parameter import Parameter
 
-    from swarm_sim.node_main import make_executor
-    from swarm_sim.pid_node import PidNode
-    from swarm_sim.sim_node import SimNode
+    from swarm_sim.ros.lifecycle import make_executor
+    from swarm_sim.ros.nodes.pid_node import PidNode
+    from swarm_sim.ros.nodes.sim_node import SimNode
 
     rclpy.init()
     sim = SimNode(parameter_overrides=[
@@ -67,10 +67,10 @@ def realtime_worker(n, duration, executor_kind):
     import numpy as np
     import rclpy
 
-    from swarm_sim.bringup import ComposedGraph, plan_graph
-    from swarm_sim.node_main import make_executor
-    from swarm_sim.resources import scenario_path
-    from swarm_sim.scenario import load_scenario
+    from swarm_sim.core.resources import scenario_path
+    from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.ros.lifecycle import make_executor
+    from swarm_sim.tools.bringup import ComposedGraph, plan_graph
 
     rclpy.init()
     path = scenario_path('deployment')
@@ -117,7 +117,7 @@ def run_hover(n, duration, executor_kind):
 
 def run_swarm(n, mode, controller, duration, executor_kind):
     with tempfile.TemporaryDirectory() as tmp:
-        command = [sys.executable, '-m', 'swarm_sim.swarm_up', '--quiet', '--drones', str(n),
+        command = [sys.executable, '-m', 'swarm_sim.tools.swarm_up', '--quiet', '--drones', str(n),
                    '--controller', controller, '--duration', str(duration), '--executor',
                    executor_kind, '--output', tmp]
         if mode == 'composed':

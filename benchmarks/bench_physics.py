@@ -23,9 +23,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'swarm_sim'))
 
-from swarm_sim.physics import SwarmPhysics  # noqa: E402
-from swarm_sim.pid import VelocityPid  # noqa: E402
-from swarm_sim.scenario import default_start_positions, Obstacle, PhysicsOptions  # noqa: E402
+from swarm_sim.core.physics import SwarmPhysics  # noqa: E402
+from swarm_sim.core.pid import VelocityPid  # noqa: E402
+from swarm_sim.core.scenario import default_start_positions, Obstacle, PhysicsOptions  # noqa: E402
 
 
 # gym-pybullet-drones (CtrlAviary + one DSLPIDControl per drone, 40 Hz control, headless),

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Write the SROS2 access-control policy of the swarm graph, derived from the nodes themselves.
 
-Every node of :func:`swarm_sim.bringup.plan_graph` (both controller kinds), the bring-up's own
-node (``swarm_up``, with its recorder) and ``inject`` are created in this process, on a ROS
+Every node of :func:`swarm_sim.tools.bringup.plan_graph` (both controller kinds), the bring-up's
+own node (``swarm_up``, with its recorder) and ``inject`` are created in this process, on a ROS
 context of their own with discovery off, and asked through the ROS graph API what they publish,
 subscribe, serve and call. Each process of the process-per-node graph gets one enclave holding
 exactly that (least privilege: ``/drone1/pid`` may publish ``/drone1/motor_rpm`` and nothing of
@@ -28,8 +28,8 @@ import xml.etree.ElementTree as ET
 
 
 ENCLAVE_ROOT = '/swarm'
-SWARM_UP = ('/', 'swarm_up')        # rclpy.create_node('swarm_up') in swarm_sim.swarm_up
-INJECT = ('/', 'swarm_inject')      # rclpy.create_node('swarm_inject') in swarm_sim.inject
+SWARM_UP = ('/', 'swarm_up')        # rclpy.create_node('swarm_up') in swarm_sim.tools.swarm_up
+INJECT = ('/', 'swarm_inject')      # rclpy.create_node('swarm_inject') in swarm_sim.tools.inject
 TOOL_ENCLAVES = {SWARM_UP: f'{ENCLAVE_ROOT}/swarm_up', INJECT: f'{ENCLAVE_ROOT}/inject'}
 COMPOSED_ENCLAVE = f'{ENCLAVE_ROOT}/composed'
 # What every rclpy node has: its log and parameter-event publishers, its parameter and type
@@ -87,12 +87,12 @@ def graph_access(n_drones, scenario_name='deployment'):
     from rclpy.parameter_client import AsyncParameterClient
 
     from swarm_msgs.msg import SwarmState
-    from swarm_sim import qos
-    from swarm_sim.bringup import ComposedGraph, CONTROLLERS, plan_graph
-    from swarm_sim.resources import reward_config_path, scenario_path
-    from swarm_sim.reward import RewardParams
-    from swarm_sim.scenario import load_scenario
-    from swarm_sim.swarm_up import Supervisor
+    from swarm_sim.core.resources import reward_config_path, scenario_path
+    from swarm_sim.core.reward import RewardParams
+    from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.ros import qos
+    from swarm_sim.tools.bringup import ComposedGraph, CONTROLLERS, plan_graph
+    from swarm_sim.tools.swarm_up import Supervisor
 
     path = scenario_path(scenario_name)
     scenario = load_scenario(path, {'n_drones': n_drones})
@@ -236,8 +236,8 @@ def main(argv=None):
         return 2
     n_drones = args.drones
     if not n_drones:
-        from swarm_sim.resources import scenario_path
-        from swarm_sim.scenario import load_scenario
+        from swarm_sim.core.resources import scenario_path
+        from swarm_sim.core.scenario import load_scenario
 
         n_drones = load_scenario(scenario_path(args.scenario)).n_drones
     access, order = graph_access(n_drones, args.scenario)

@@ -1,8 +1,14 @@
 """System tests: they need the built workspace on the environment (run them via ./scripts/test)."""
 
 import os
+from pathlib import Path
+import sys
 
 import pytest
+
+
+# The rclpy test helpers (swarm_testing) sit beside swarm_sim's tests, outside the package.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'swarm_sim' / 'test'))
 
 
 def pytest_configure(config):
@@ -18,4 +24,4 @@ def pytest_configure(config):
                                 'each run in a domain of its own')
 
 
-pytest_plugins = ['swarm_sim.testing']
+pytest_plugins = ['swarm_testing']

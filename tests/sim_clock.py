@@ -20,7 +20,7 @@ class SimClock:
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
 
-        from swarm_sim import qos
+        from swarm_sim.ros import qos
 
         self._context = rclpy.Context()
         rclpy.init(context=self._context)

@@ -50,7 +50,7 @@ def test_ros_and_inproc_transports_agree(tmp_path, command):
 def test_controller_suffixes_parse_in_either_order():
     import argparse
 
-    from swarm_sim.experiment import controller_spec
+    from swarm_sim.tools.experiment import controller_spec
 
     assert controller_spec('gnn_noise+kf+shield') == ('gnn+kf+shield', 'gnn_noise')
     assert controller_spec('gnn_noise+shield+kf') == ('gnn+kf+shield', 'gnn_noise')

@@ -86,7 +86,7 @@ def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, co
 def test_default_gnn_flies_generated_scenarios_without_contact(tmp_path, offset):
     """The default controller on procedural scenarios of the ``test`` seed range (no training
     run or choice used these seeds), through the composed graph in lockstep."""
-    from swarm_sim.procedural import generate_scenario, seed_range
+    from swarm_sim.core.procedural import generate_scenario, seed_range
 
     seed, = seed_range('test', 1, offset)
     scenario = generate_scenario(seed)
@@ -103,7 +103,7 @@ def test_default_gnn_flies_generated_scenarios_without_contact(tmp_path, offset)
 
 
 def test_run_folder_has_the_documented_summary_keys(flights):
-    from swarm_sim.run_output import SUMMARY_KEYS
+    from swarm_sim.tools.run_output import SUMMARY_KEYS
 
     _, summary, _ = flights['gnn', 'composed']
     assert set(SUMMARY_KEYS) <= set(summary)
@@ -178,11 +178,11 @@ def test_injected_noise_changes_only_that_drones_view(ros_context):
     import rclpy
 
     from swarm_msgs.msg import SwarmState
-    from swarm_sim import qos
-    from swarm_sim.bringup import ComposedGraph, plan_graph
-    from swarm_sim.node_main import make_executor
-    from swarm_sim.resources import scenario_path
-    from swarm_sim.scenario import load_scenario
+    from swarm_sim.core.resources import scenario_path
+    from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.ros import qos
+    from swarm_sim.ros.lifecycle import make_executor
+    from swarm_sim.tools.bringup import ComposedGraph, plan_graph
 
     path = scenario_path('deployment')
     scenario = load_scenario(path, {'clock': 'realtime', 'duration_s': 60.0})
@@ -240,9 +240,9 @@ def test_injected_noise_changes_only_that_drones_view(ros_context):
 
 def test_process_graph_starts_the_drones_once_the_simulator_is_heard(tmp_path):
     """Process per node: the simulator first, the rest once the caller hears it (or never)."""
-    from swarm_sim.bringup import plan_graph, ProcessGraph
-    from swarm_sim.resources import scenario_path
-    from swarm_sim.scenario import load_scenario
+    from swarm_sim.core.resources import scenario_path
+    from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.tools.bringup import plan_graph, ProcessGraph
 
     path = scenario_path('deployment')
     graph = ProcessGraph(plan_graph(path, load_scenario(path), 'boids'), tmp_path / 'logs')

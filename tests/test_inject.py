@@ -11,10 +11,10 @@ import subprocess
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from swarm_testing import spin_until, write_scenario
 
-from swarm_sim.noise_relay import NoiseRelayNode
-from swarm_sim.sim_node import SimNode
-from swarm_sim.testing import spin_until, write_scenario
+from swarm_sim.ros.nodes.noise_relay_node import NoiseRelayNode
+from swarm_sim.ros.nodes.sim_node import SimNode
 
 
 THREE = [[-1.0, 1.0], [-1.0, 0.5], [-1.0, 0.0]]

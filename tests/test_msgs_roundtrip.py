@@ -5,17 +5,12 @@ import math
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from swarm_testing import spin_until
 
 from swarm_msgs.msg import MotorCommand, SwarmEvent, SwarmMetrics, SwarmState, World
 from swarm_msgs.srv import ResetEpisode
-from swarm_sim.conversions import (
-    fill_swarm_state,
-    fill_world,
-    read_swarm_state,
-    read_world,
-    WorldArrays,
-)
-from swarm_sim.testing import spin_until
+from swarm_sim.core.arrays import WorldArrays
+from swarm_sim.ros.codec import fill_swarm_state, fill_world, read_swarm_state, read_world
 
 
 def _swarm_state():
@@ -86,7 +81,7 @@ def test_decoders_read_back_what_was_filled():
 def test_every_message_type_crosses_dds(ros_context, executor):
     import rclpy
 
-    from swarm_sim.qos import COMMAND
+    from swarm_sim.ros.qos import COMMAND
 
     node = rclpy.create_node('roundtrip', context=ros_context)
     executor.add_node(node)

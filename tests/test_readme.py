@@ -142,7 +142,7 @@ class OdomProbe:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
-        from swarm_sim import qos
+        from swarm_sim.ros import qos
 
         self.positions = []
         self._context = rclpy.Context()

@@ -22,6 +22,7 @@ import pytest
 import yaml
 
 
+TESTING = Path(__file__).resolve().parents[1] / 'src' / 'swarm_sim' / 'test'
 SPIN = ['--spin-time', '4']
 RELAY = '/drone0/noise_relay'
 GOAL = {'x': 3.25, 'y': -1.5, 'z': 0.5}
@@ -40,9 +41,11 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
 from swarm_msgs.msg import SwarmState, World
-from swarm_sim import qos
-from swarm_sim.conversions import fill_world
-from swarm_sim.testing import sample_world
+from swarm_sim.ros import qos
+from swarm_sim.ros.codec import fill_world
+
+sys.path.insert(0, sys.argv[2])   # the folder of swarm_testing
+from swarm_testing import sample_world  # noqa: E402
 
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 node = rclpy.create_node('cli_test_publisher')
@@ -127,7 +130,8 @@ def graph(tmp_path_factory):
     script, ready = folder / 'publisher.py', folder / 'ready'
     script.write_text(PUBLISHER)
     commands = {
-        'publisher': [sys.executable, str(script), str(ready)],
+        # The script imports swarm_testing: its folder goes on the script's path.
+        'publisher': [sys.executable, str(script), str(ready), str(TESTING)],
         'relay': [shutil.which('ros2'), 'run', 'swarm_sim', 'noise_relay', '--ros-args', '-r',
                   '__ns:=/drone0', '-p', 'clock:=realtime'],
     }

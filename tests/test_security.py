@@ -120,7 +120,7 @@ def keystore(tmp_path):
 
 def start_pid_node(keystore, enclave, strategy):
     """Start drone 0's real PID node with security on; return the finished process."""
-    from swarm_sim.bringup import executable_path
+    from swarm_sim.tools.bringup import executable_path
 
     command = [executable_path('swarm_sim', 'pid_node'), '--ros-args', '-r', '__ns:=/drone0',
                '--enclave', enclave]

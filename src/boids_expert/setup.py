@@ -29,11 +29,11 @@ setup(
             'plot = boids_expert.plot:main',
             'boids_controller = boids_expert.controller_node:main',
         ],
-        # Node classes, for composing several in one process (swarm_sim.bringup).
+        # Node classes, for composing several in one process (swarm_sim.tools.bringup).
         'swarm_stack.nodes': [
             'boids_expert.boids_controller = boids_expert.controller_node:BoidsControllerNode',
         ],
-        # ROS-free policies, for the in-process runner (swarm_sim.episode).
+        # ROS-free policies, for the in-process runner (swarm_sim.core.episode).
         'swarm_stack.policies': [
             'boids = boids_expert.policy:make_policy',
         ],

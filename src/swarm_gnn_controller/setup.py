@@ -26,18 +26,18 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'train = swarm_gnn_controller.train:main',
-            'evaluate = swarm_gnn_controller.evaluate:main',
-            'train_rl = swarm_gnn_controller.train_rl:main',
-            'dagger = swarm_gnn_controller.dagger:main',
+            'train = swarm_gnn_controller.training.train:main',
+            'evaluate = swarm_gnn_controller.training.evaluate:main',
+            'train_rl = swarm_gnn_controller.training.train_rl:main',
+            'dagger = swarm_gnn_controller.training.dagger:main',
             'gnn_controller = swarm_gnn_controller.controller_node:main',
         ],
-        # Node classes, for composing several in one process (swarm_sim.bringup).
+        # Node classes, for composing several in one process (swarm_sim.tools.bringup).
         'swarm_stack.nodes': [
             'swarm_gnn_controller.gnn_controller = '
             'swarm_gnn_controller.controller_node:GnnControllerNode',
         ],
-        # ROS-free policies, for the in-process runner (swarm_sim.episode).
+        # ROS-free policies, for the in-process runner (swarm_sim.core.episode).
         'swarm_stack.policies': [
             'gnn = swarm_gnn_controller.policy:GnnPolicy.from_checkpoint',
         ],

@@ -26,21 +26,21 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'sim_node = swarm_sim.sim_node:main',
-            'pid_node = swarm_sim.pid_node:main',
-            'noise_relay = swarm_sim.noise_relay:main',
-            'metrics_node = swarm_sim.metrics_node:main',
-            'swarm_up = swarm_sim.swarm_up:main',
-            'inject = swarm_sim.inject:main',
-            'experiment = swarm_sim.experiment:main',
-            'flood = swarm_sim.flood:main',
+            'sim_node = swarm_sim.ros.nodes.sim_node:main',
+            'pid_node = swarm_sim.ros.nodes.pid_node:main',
+            'noise_relay = swarm_sim.ros.nodes.noise_relay_node:main',
+            'metrics_node = swarm_sim.ros.nodes.metrics_node:main',
+            'swarm_up = swarm_sim.tools.swarm_up:main',
+            'inject = swarm_sim.tools.inject:main',
+            'experiment = swarm_sim.tools.experiment:main',
+            'flood = swarm_sim.tools.flood:main',
         ],
-        # Node classes, for composing several in one process (swarm_sim.bringup).
+        # Node classes, for composing several in one process (swarm_sim.tools.bringup).
         'swarm_stack.nodes': [
-            'swarm_sim.sim_node = swarm_sim.sim_node:SimNode',
-            'swarm_sim.pid_node = swarm_sim.pid_node:PidNode',
-            'swarm_sim.noise_relay = swarm_sim.noise_relay:NoiseRelayNode',
-            'swarm_sim.metrics_node = swarm_sim.metrics_node:MetricsNode',
+            'swarm_sim.sim_node = swarm_sim.ros.nodes.sim_node:SimNode',
+            'swarm_sim.pid_node = swarm_sim.ros.nodes.pid_node:PidNode',
+            'swarm_sim.noise_relay = swarm_sim.ros.nodes.noise_relay_node:NoiseRelayNode',
+            'swarm_sim.metrics_node = swarm_sim.ros.nodes.metrics_node:MetricsNode',
         ],
     },
 )

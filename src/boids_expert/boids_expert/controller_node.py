@@ -1,16 +1,16 @@
 """Boids baseline controller node: the expert itself flies the drone (thesis Chapter 4.3).
 
 Same topics and shared parameters as the GNN controller (see
-:mod:`swarm_sim.controller_node`), so a drone can be flown by either::
+:mod:`swarm_sim.ros.nodes.controller_node`), so a drone can be flown by either::
 
     ros2 run boids_expert boids_controller --ros-args -r __ns:=/drone0 -p preset:=default
 """
 
-from boids_expert.generate import PRESETS
+from boids_expert.config import PRESETS
 from boids_expert.policy import make_policy
-from swarm_sim.controller_node import COMMON_PARAMS, ControllerNode
-from swarm_sim.node_main import run_node
-from swarm_sim.params import ConfigError, Param
+from swarm_sim.ros.lifecycle import run_node
+from swarm_sim.ros.nodes.controller_node import COMMON_PARAMS, ControllerNode
+from swarm_sim.ros.params import ConfigError, Param
 
 
 class BoidsControllerNode(ControllerNode):

@@ -1,7 +1,7 @@
 """Factory of the Boids baseline policy, by preset name or generator YAML path (no ROS)."""
 
 from boids_expert.boids import BoidsPolicy
-from boids_expert.generate import load_config, preset_path, PRESETS
+from boids_expert.config import load_config, preset_path, PRESETS
 
 
 def make_policy(model='default'):

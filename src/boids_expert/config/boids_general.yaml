@@ -1,6 +1,6 @@
 # Boids expert for the generalization benchmark (issue 17): the scaled preset's flocking rules
 # (tuned for swarms of 3-15 at one goal), with initial conditions that cover what
-# `ros2 run swarm_sim experiment generalization` flies (swarm_sim.procedural): any approach
+# `ros2 run swarm_sim experiment generalization` flies (swarm_sim.core.procedural): any approach
 # direction, 0 to 3 obstacles on and off the direct path, 3 to 12 drones. Only the keys below
 # differ from the scaled preset (and, through it, from the default preset).
 extends: scaled

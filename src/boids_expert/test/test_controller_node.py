@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from swarm_testing import controller_round_trip
 
 from boids_expert.controller_node import BoidsControllerNode
 from boids_expert.policy import make_policy
-from swarm_sim.params import ConfigError
-from swarm_sim.testing import controller_round_trip
+from swarm_sim.ros.params import ConfigError
 
 
 POS = np.array([[-1.0, 1.0, 0.5], [-1.0, 0.5, 0.5], [-0.6, 0.2, 0.5]])
@@ -32,7 +32,7 @@ def test_unknown_preset_is_a_config_error(ros_context):
 
 def test_with_safety_distance_the_command_is_shielded_from_a_close_neighbour(ros_context,
                                                                              executor):
-    from swarm_sim.safety import SafetyParams, shield
+    from swarm_sim.core.safety import SafetyParams, shield
 
     node = BoidsControllerNode(context=ros_context, namespace='/drone1', parameter_overrides=[
         Parameter('safety_distance', value=0.45)])

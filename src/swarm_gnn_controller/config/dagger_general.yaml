@@ -1,7 +1,7 @@
 # gnn_general, second stage: closed-loop data aggregation (DAgger) from gnn_general_bc.pt.
 #   ros2 run swarm_gnn_controller dagger --config dagger_general.yaml \
 #       --model gnn_general_bc.pt --demos general_train_s11.npz --out gnn_general.pt
-# Every key is a field of swarm_gnn_controller.dagger.DaggerConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.dagger.DaggerConfig; flags override this file.
 expert: general          # the Boids rules the demonstrations came from (boids_general.yaml)
 rounds: 6
 episodes_per_round: 96   # procedural scenarios of the train seed range, a new block per round

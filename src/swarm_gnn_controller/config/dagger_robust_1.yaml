@@ -5,7 +5,7 @@
 # kept wider apart. The model gains the filter's uncertainty per neighbour as an input.
 #   ros2 run swarm_gnn_controller dagger --config dagger_robust_1.yaml \
 #       --model gnn_general_fast --out gnn_robust_1.pt
-# Every key is a field of swarm_gnn_controller.dagger.DaggerConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.dagger.DaggerConfig; flags override this file.
 expert: general_fast
 rounds: 4
 episodes_per_round: 96         # 16 per sigma, the sigmas taking turns

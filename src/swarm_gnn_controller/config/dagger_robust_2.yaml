@@ -4,7 +4,7 @@
 # speed - 0.3 m/s per metre of sigma) than the noise-free expert.
 #   ros2 run swarm_gnn_controller dagger --config dagger_robust_2.yaml \
 #       --model gnn_robust_1.pt --out gnn_robust.pt
-# Every key is a field of swarm_gnn_controller.dagger.DaggerConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.dagger.DaggerConfig; flags override this file.
 expert: general_fast
 rounds: 4
 episodes_per_round: 96
@@ -14,7 +14,7 @@ filter: true
 uncertainty: true
 size_per_sigma: 0.3
 slow_per_sigma: 0.3
-shield: true                   # swarm_sim.safety.SafetyParams() as shipped
+shield: true                   # swarm_sim.core.safety.SafetyParams() as shipped
 epochs_per_round: 4
 batch_size: 256
 demo_batch_size: 0

@@ -1,7 +1,7 @@
 # gnn_clean: imitation of Boids demonstrations with 5 boids, no input noise (thesis Ch. 3.3).
 #   ros2 run swarm_gnn_controller train --config train_clean.yaml \
 #       --data train_n5_s1.npz --out gnn_clean.pt
-# Every key is a field of swarm_gnn_controller.train.TrainConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.train.TrainConfig; flags override this file.
 seed: 0
 device: auto            # auto | cpu | cuda
 threads: 2              # torch CPU threads

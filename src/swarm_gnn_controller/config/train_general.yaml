@@ -6,7 +6,7 @@
 #       --out general_train_s11.npz
 #   ros2 run swarm_gnn_controller train --config train_general.yaml \
 #       --data general_train_s11.npz --out gnn_general_bc.pt
-# Every key is a field of swarm_gnn_controller.train.TrainConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.train.TrainConfig; flags override this file.
 seed: 0
 device: auto            # auto | cpu | cuda
 threads: 2              # torch CPU threads

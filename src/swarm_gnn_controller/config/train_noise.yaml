@@ -1,7 +1,7 @@
 # gnn_noise: as gnn_clean, with Gaussian perception noise sigma 0.1 (thesis Ch. 4.3).
 #   ros2 run swarm_gnn_controller train --config train_noise.yaml \
 #       --data train_n5_s1.npz --out gnn_noise.pt
-# Every key is a field of swarm_gnn_controller.train.TrainConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.train.TrainConfig; flags override this file.
 seed: 0
 device: auto            # auto | cpu | cuda
 threads: 2              # torch CPU threads

@@ -1,6 +1,6 @@
 # gnn_joint: PPO plus behaviour cloning, annealed (thesis Chapter 5's joint objective).
 #   ros2 run swarm_gnn_controller train_rl --config train_rl_joint.yaml --out gnn_joint.pt
-# Every key is a field of swarm_gnn_controller.train_rl.RLConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.train_rl.RLConfig; flags override this file.
 init: gnn_noise
 objective: joint        # -L_PPO + w (bc_demo L_demo + bc_expert L_expert), w annealed
 seed: 0

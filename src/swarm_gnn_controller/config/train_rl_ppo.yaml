@@ -1,6 +1,6 @@
 # gnn_ppo: PPO fine-tuning of gnn_noise under perception noise, the thesis's Chapter 4.3.1 run.
 #   ros2 run swarm_gnn_controller train_rl --config train_rl_ppo.yaml --out gnn_ppo.pt
-# Every key is a field of swarm_gnn_controller.train_rl.RLConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.train_rl.RLConfig; flags override this file.
 init: gnn_noise         # imitation checkpoint to start from (shipped name or path)
 objective: ppo          # Eq. 4.3 alone
 seed: 0

@@ -2,7 +2,7 @@
 # scale beyond N = 5 (the data: boids_expert generate --preset scaled --steps 60 --seed 3).
 #   ros2 run swarm_gnn_controller train --config train_scaled.yaml \
 #       --data scaled_train_n3-15_s3.npz --out gnn_scaled.pt
-# Every key is a field of swarm_gnn_controller.train.TrainConfig; flags override this file.
+# Every key is a field of swarm_gnn_controller.training.train.TrainConfig; flags override this file.
 seed: 0
 device: auto            # auto | cpu | cuda
 threads: 2              # torch CPU threads

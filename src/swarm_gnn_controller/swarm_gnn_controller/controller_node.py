@@ -2,7 +2,7 @@
 
 Builds the drone's graph from its own odom (perfect) and the relay's observed states and world,
 runs one forward pass per controller tick and publishes ``cmd_vel`` = measured velocity +
-predicted velocity change (see :mod:`swarm_sim.controller_node` for topics and timing)::
+predicted velocity change (see :mod:`swarm_sim.ros.nodes.controller_node` for topics and timing)::
 
     ros2 run swarm_gnn_controller gnn_controller --ros-args -r __ns:=/drone0 -p model:=gnn_noise
 
@@ -19,10 +19,10 @@ import numpy as np
 
 from swarm_gnn_controller.checkpoint import CheckpointError
 from swarm_gnn_controller.policy import GnnPolicy
-from swarm_sim.controller_node import COMMON_PARAMS, ControllerNode
-from swarm_sim.node_main import run_node
-from swarm_sim.params import ConfigError, Param
-from swarm_sim.safety import SafetyParams
+from swarm_sim.core.safety import SafetyParams
+from swarm_sim.ros.lifecycle import run_node
+from swarm_sim.ros.nodes.controller_node import COMMON_PARAMS, ControllerNode
+from swarm_sim.ros.params import ConfigError, Param
 
 
 def _shield_on(param):
@@ -30,7 +30,7 @@ def _shield_on(param):
     if param.name != 'safety_distance':
         return param
     return replace(param, default=SafetyParams.distance, description=(
-        "safety shield (swarm_sim.safety): margin kept from the other drones' estimated "
+        "safety shield (swarm_sim.core.safety): margin kept from the other drones' estimated "
         'centres [m], widened by safety_sigmas standard deviations of the estimates; on by '
         'default for the GNN, as gnn_general_fast was benchmarked (docs/generalization.md); 0: no '
         'shield'))

@@ -74,12 +74,16 @@ class GnnDynamics(nn.Module):
         self.edge_norm = nn.ModuleDict({k: Normalizer(model.edge_in[k]) for k in model.kinds})
         self.delta_norm = Normalizer(model.out_dim)
 
-    def predict(self, graph: Graph) -> torch.Tensor:
-        """Return the state change (B, N, 2d) of every receiver of ``graph`` [m, m/s]."""
+    def normalized(self, graph: Graph) -> tuple:
+        """Return the network's inputs for ``graph``: standardised nodes and typed edges."""
         x = self.node_norm(graph.nodes)
         edges = {k: (self.edge_norm[k](graph.edges[k].features), graph.edges[k].mask)
                  for k in self.model_config.kinds}
-        out = self.delta_norm.inverse(self.net(x, edges))
+        return x, edges
+
+    def predict(self, graph: Graph) -> torch.Tensor:
+        """Return the state change (B, N, 2d) of every receiver of ``graph`` [m, m/s]."""
+        out = self.delta_norm.inverse(self.net(*self.normalized(graph)))
         if graph.frame is not None:   # predicted in each receiver's goal frame
             out = from_frame(out.unflatten(-1, (-1, 2)), graph.frame).flatten(-2)
         if self.features.output == 'delta_state':

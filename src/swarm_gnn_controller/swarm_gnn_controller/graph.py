@@ -19,7 +19,7 @@ still gives a bounded, meaningful input ("the goal is far, in this direction").
 
 With ``uncertainty`` each boid edge also carries how uncertain the receiver is about that
 sender: the standard deviations of its position [m] and velocity [m/s] estimates (the
-observation filter's, ``swarm_sim.perception``; 0 for a perfect view). Sender rows then have
+observation filter's, ``swarm_sim.core.perception``; 0 for a perfect view). Sender rows then have
 ``2d + 2`` columns, ``[position, velocity, position std, velocity std]``.
 
 Shapes: ``B`` swarms (or drones, for local views), ``N`` receivers, ``K`` senders of one kind,

@@ -126,6 +126,13 @@ class SwarmNet(nn.Module):
             (B, N, out_dim) per-receiver outputs (rows of absent receivers are meaningless).
 
         """
+        return self.node(self.embed(x, edges))
+
+    def embed(self, x: torch.Tensor, edges: Mapping[str, tuple]) -> torch.Tensor:
+        """Return the node MLP's input ``[x_i, psi(sum_j e_ij)]`` (B, N, F_node + H).
+
+        ``forward`` is ``node(embed(x, edges))``; the PPO value head reads this embedding.
+        """
         total, mean = 0.0, 0.0
         for kind in self.cfg.kinds:
             feats, mask = edges[kind]
@@ -137,8 +144,7 @@ class SwarmNet(nn.Module):
                 mean = mean + e / count
         if self.cfg.aggregation == 'sum_mean':
             total = torch.cat([total, mean], dim=-1)
-        ebar = self.aggregate(total)
-        return self.node(torch.cat([x, ebar], dim=-1))
+        return torch.cat([x, self.aggregate(total)], dim=-1)
 
 
 def count_parameters(module: nn.Module) -> int:

@@ -96,7 +96,7 @@ class GnnPolicy:
             obstacles: (B, M, d) perceived obstacle centres [m].
             obstacle_radii: (B, M) obstacle radii [m].
             others_std: optional (B, K, 2) standard deviations of the ``others`` estimates,
-                [position (m), velocity (m/s)] (``swarm_sim.perception``): an input of models
+                [position (m), velocity (m/s)] (``swarm_sim.core.perception``): an input of models
                 with ``FeatureConfig.uncertainty`` (None: a perfect view), ignored by others.
 
         Returns:

@@ -1,6 +1,8 @@
 """Shared fixtures: tiny synthetic demonstrations in the boids_expert schema, tiny models."""
 
 import json
+from pathlib import Path
+import sys
 
 import numpy as np
 import pytest
@@ -8,6 +10,10 @@ import torch
 
 from swarm_gnn_controller.dynamics import GnnDynamics, model_config_for
 from swarm_gnn_controller.graph import FeatureConfig, World
+
+
+# The rclpy test helpers (swarm_testing) sit beside swarm_sim's tests, outside the package.
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / 'swarm_sim' / 'test'))
 
 
 torch.set_num_threads(1)

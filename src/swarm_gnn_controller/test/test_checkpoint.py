@@ -72,7 +72,8 @@ def test_incompatible_files_are_one_clear_error(tmp_path):
 def test_loading_a_policy_imports_no_training_code():
     src = str(Path(__file__).resolve().parents[1])
     code = ('import sys; from swarm_gnn_controller.policy import GnnPolicy; '
-            "bad = {'swarm_gnn_controller.train', 'swarm_gnn_controller.evaluate', 'matplotlib', "
+            "bad = {'swarm_gnn_controller.training.train', "
+            "'swarm_gnn_controller.training.evaluate', 'matplotlib', "
             "'rclpy', 'yaml'}; "
             'print(sorted(bad & set(sys.modules)))')
     env = {**os.environ, 'PYTHONPATH': src}
@@ -104,8 +105,8 @@ def test_general_models_predict_held_out_demonstrations_of_their_expert(tmp_path
     0.0196), from every direction, with 0-3 obstacles."""
     from boids_expert import dataset
     from boids_expert.generate import generate, load_config, preset_path
-    from swarm_gnn_controller.data import load_npz, persistence_mse
-    from swarm_gnn_controller.evaluate import rollout_error
+    from swarm_gnn_controller.training.data import load_npz, persistence_mse
+    from swarm_gnn_controller.training.evaluate import rollout_error
 
     path = tmp_path / 'heldout.npz'
     dataset.save(path, generate(128, 60, 20_261_218, load_config(preset_path(preset))))

@@ -1,16 +1,16 @@
-# ruff: noqa: F811 - the rclpy fixtures are imported from swarm_sim.testing
+# ruff: noqa: F811 - the rclpy fixtures are imported from swarm_testing
 """The GNN controller node over rclpy: topics in, v + predicted delta-v out."""
 
 from conftest import make_dynamics
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from swarm_testing import controller_round_trip, executor, ros_context  # noqa: F401
 
 from swarm_gnn_controller.checkpoint import save_checkpoint
 from swarm_gnn_controller.controller_node import GnnControllerNode
 from swarm_gnn_controller.policy import GnnPolicy
-from swarm_sim.params import ConfigError
-from swarm_sim.testing import controller_round_trip, executor, ros_context  # noqa: F401
+from swarm_sim.ros.params import ConfigError
 
 
 POS = np.array([[-1.0, 1.0, 0.5], [-1.0, 0.5, 0.5], [-0.6, 0.2, 0.5]])

@@ -1,1 +1,1 @@
-pytest_plugins = ['swarm_sim.testing']
+pytest_plugins = ['swarm_testing']

@@ -1,12 +1,12 @@
 # Thesis deployment scenario (Chapter 3.3 / 4): five Crazyflies fly from x = -1 m to a goal
 # behind one spherical obstacle.  Units: metres, seconds, hertz.  Loaded by
-# swarm_sim.scenario.load_scenario(); unknown keys are rejected.
+# swarm_sim.core.scenario.load_scenario(); unknown keys are rejected.
 
 # Free text, shown in logs and summaries.
 name: deployment
 
 # Number of drones (1..100).  `--drones N` overrides it; then the start positions below are
-# replaced by the thesis layout for N drones (swarm_sim.scenario.default_start_positions).
+# replaced by the thesis layout for N drones (swarm_sim.core.scenario.default_start_positions).
 n_drones: 5
 
 # Start position [x, y] of each drone [m]; the thesis layout at x = -1.

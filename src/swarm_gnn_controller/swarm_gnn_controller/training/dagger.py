@@ -1,0 +1,538 @@
+"""Closed-loop data aggregation (DAgger, Ross et al. 2011) for the swarm GNN.
+
+    ros2 run swarm_gnn_controller dagger --model gnn_general_bc.pt --out gnn_general.pt
+
+Imitation of open-loop demonstrations compounds small errors in closed loop: the learner drifts
+into states the expert never visited, exactly where the swarm meets an obstacle. DAgger lets the
+learner fly and the expert label what it visits. Each round:
+
+1. the current learner flies ``episodes_per_round`` procedural scenarios
+   (``swarm_sim.core.procedural``, the ``train`` seed range, a new block of seeds every round)
+   in-process through the PID and the physics, with the per-drone pipeline the controller node
+   uses (``swarm_sim.core.episode.run_episode``: relay, filter, policy, shield, clip);
+2. at every controller tick the Boids expert labels each drone's view: the velocity setpoint
+   it would command from the *true* state (``BoidsPolicy.command`` on the drone's inputs built
+   from the truth, not from what the learner perceives);
+3. the labels join those of earlier rounds, and the learner trains on all of them (plus
+   single-step windows of its demonstrations, so that it does not forget them) for
+   ``epochs_per_round`` epochs.
+
+Under perception noise (``noise_sigmas``: the episodes of a round take these sigmas in turn)
+this is privileged-expert imitation: the learner flies on the relay's noisy observations,
+filtered (``filter``, the controller node's ``filter_sigma`` set to the episode's sigma) and
+shielded (``shield``) as it would fly in a noisy deployment, while its labels stay those of an
+expert that sees the truth. It learns what to command from a noisy view, not to copy the
+expert's reaction to noise. Without noise the two views are the same.
+
+The closed-loop error of a round is the learner's mean squared command error against the
+expert's labels on the states it visited itself, in (m/s)^2. Writes the checkpoint,
+``<stem>_report.json`` (every round) and ``<stem>_dagger.png`` next to it.
+"""
+
+import argparse
+from dataclasses import asdict, dataclass, field
+import json
+import math
+from pathlib import Path
+import sys
+import tempfile
+import time
+from typing import Optional
+
+import numpy as np
+import torch
+
+from swarm_gnn_controller.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from swarm_gnn_controller.graph import World
+from swarm_gnn_controller.training.train import config_values, resolve_device
+
+
+@dataclass
+class DaggerConfig:
+    """Everything a DAgger run depends on (filled from YAML, then command-line flags)."""
+
+    model: str = ''            # checkpoint the learner starts from (name or path)
+    out: str = ''              # checkpoint to write (.pt)
+    expert: str = 'scaled'     # Boids preset or generator YAML that labels the states
+    demos: str = ''            # optional demonstration .npz mixed in (single-step windows)
+    demo_batch_size: int = 64  # demonstration windows per gradient step (0: none)
+    rounds: int = 6
+    episodes_per_round: int = 96
+    seed_offset: int = 0       # first seed: the train range's start + seed_offset
+    duration_s: float = 0.0    # episode length [s]; 0: the scenario's
+    noise_sigmas: list = field(default_factory=lambda: [0.0])  # perception noise, in turn
+    filter: bool = True        # filter noisy observations (Kalman, assuming the sigma)
+    uncertainty: bool = False  # give the learner the filter's std per neighbour as an input
+    size_per_sigma: float = 0.0  # [m per m of sigma] the expert's boid size grows with noise
+    slow_per_sigma: float = 0.0  # [m/s per m of sigma] the expert's max speed falls with it
+    shield: bool = False       # fly with the safety shield after the learner, as --shield does
+    safety: dict = field(default_factory=dict)  # SafetyParams fields changed for those flights
+    label_shield: bool = False  # label with the expert's command after the safety shield
+    epochs_per_round: int = 4
+    batch_size: int = 256
+    lr: float = 3e-4
+    lr_final: float = 3e-5     # cosine from lr to lr_final over all rounds
+    grad_clip: float = 1.0
+    workers: int = 2           # processes flying episodes
+    threads: int = 2           # torch threads for training
+    device: str = 'cpu'
+    seed: int = 0
+    progress: bool = True
+
+    @classmethod
+    def from_sources(cls, yaml_path: Optional[str], overrides: dict) -> 'DaggerConfig':
+        """Return defaults, updated by a YAML file, updated by explicit overrides."""
+        cfg = cls(**config_values(cls, yaml_path, overrides))
+        for name in ('rounds', 'episodes_per_round', 'epochs_per_round', 'batch_size',
+                     'workers', 'threads'):
+            if getattr(cfg, name) < 1:
+                raise ValueError(f'{name} must be >= 1, got {getattr(cfg, name)}')
+        if (cfg.seed_offset < 0 or cfg.demo_batch_size < 0 or cfg.duration_s < 0
+                or not cfg.size_per_sigma >= 0 or not cfg.slow_per_sigma >= 0):
+            raise ValueError('seed_offset, demo_batch_size, duration_s, size_per_sigma and '
+                             'slow_per_sigma must be >= 0')
+        sigmas = cfg.noise_sigmas
+        if (not isinstance(sigmas, list) or not sigmas
+                or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0
+                           for x in sigmas)):
+            raise ValueError(f'noise_sigmas must be a list of numbers >= 0, got {sigmas!r}')
+        cfg.noise_sigmas = [float(x) for x in sigmas]
+        from swarm_sim.core.safety import SafetyParams
+        try:
+            SafetyParams(**cfg.safety)
+        except TypeError as error:
+            raise ValueError(f'safety: {error}') from None
+        if not cfg.model or not cfg.out:
+            raise ValueError('give --model (the learner to start from) and --out')
+        return cfg
+
+
+# ----------------------------------------------------------------------------- labelling
+
+class LabellingPolicy:
+    """Flies ``learner`` and records, per call, the inputs and the ``expert``'s command.
+
+    It stands where the controller node's policy stands, so the learner sees exactly what it
+    would see in flight (filtered, and later shielded and clipped by the same code). With
+    ``label_safety`` (:class:`swarm_sim.core.safety.SafetyParams`) the label is the expert's
+    command after the safety shield, so the learner learns to keep the shield's margins itself.
+
+    The episode runner hands it the truth before each command (:meth:`see_truth`); the label
+    is then the expert's command from the truth, the learner's input the view it flies on.
+    """
+
+    def __init__(self, learner, expert, label_safety=None):
+        self.learner = learner
+        self.expert = expert
+        self.label_safety = label_safety
+        self.samples = []
+        self._truth_label = None
+
+    def _shielded(self, label, own, others, others_mask, obstacles, obstacle_radii):
+        from swarm_sim.core.safety import shield
+
+        out = np.array(label, dtype=float)
+        for b in range(len(own)):
+            seen = np.asarray(others[b])[np.asarray(others_mask[b], bool)]
+            position = np.zeros((len(seen) + 1, 3))
+            velocity = np.zeros_like(position)
+            position[0, :2], position[1:, :2] = own[b][:2], seen[:, :2]
+            velocity[0, :2], velocity[1:, :2] = own[b][2:4], seen[:, 2:4]
+            centres = np.zeros((len(obstacles[b]), 3))
+            centres[:, :2] = obstacles[b]
+            std = (np.zeros(len(position)), np.zeros(len(centres)))
+            out[b] = shield(out[b], 0, own[b], np.arange(len(position)), position, centres,
+                            obstacle_radii[b], std, self.label_safety, others_velocity=velocity)
+        return out
+
+    def _label(self, own, others, others_mask, goal, obstacles, obstacle_radii):
+        label = self.expert.command(own, others, others_mask, goal, obstacles, obstacle_radii)
+        if self.label_safety is not None:
+            label = self._shielded(label, own, others, others_mask, obstacles, obstacle_radii)
+        return label
+
+    def see_truth(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                  others_std=None):
+        """Label the next :meth:`command` from these inputs, built from the true state."""
+        self._truth_label = self._label(own, others, others_mask, goal, obstacles,
+                                        obstacle_radii)
+
+    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                others_std=None):
+        """Return the learner's command; keep the view and the expert's label.
+
+        The label is the one :meth:`see_truth` made for this call, else the expert's command
+        from the same view. ``others_std`` (B, K, 2), the view's uncertainty, goes to the
+        learner and is kept after each sample's others (columns 4 and 5).
+        """
+        label, self._truth_label = self._truth_label, None
+        if label is None:
+            label = self._label(own, others, others_mask, goal, obstacles, obstacle_radii)
+        cmd = self.learner.command(own, others, others_mask, goal, obstacles, obstacle_radii,
+                                   others_std=others_std)
+        rows = np.asarray(others, np.float32)
+        if others_std is not None:
+            rows = np.concatenate([rows, np.asarray(others_std, np.float32)], axis=-1)
+        for b in range(len(own)):
+            keep = np.asarray(others_mask[b], bool)
+            self.samples.append((np.asarray(own[b], np.float32), rows[b][keep],
+                                 np.asarray(goal[b], np.float32),
+                                 np.asarray(obstacles[b], np.float32),
+                                 np.asarray(obstacle_radii[b], np.float32),
+                                 np.asarray(label[b], np.float32),
+                                 np.asarray(cmd[b], np.float32)))
+        return cmd
+
+
+def expert_at(expert, sigma, cfg: DaggerConfig):
+    """Return the Boids ``expert`` that labels an episode at noise ``sigma``.
+
+    The noisier the view, the wider apart and the slower the labels keep the swarm
+    (``cfg.size_per_sigma``, ``cfg.slow_per_sigma``): an expert whose commands a learner can
+    follow from what it perceives. At sigma 0, or with both at 0, ``expert`` itself.
+    """
+    if sigma <= 0 or (cfg.size_per_sigma <= 0 and cfg.slow_per_sigma <= 0):
+        return expert
+    from dataclasses import replace
+
+    from boids_expert.policy import BoidsPolicy
+    p = expert.params
+    return BoidsPolicy(replace(
+        p, size=p.size + cfg.size_per_sigma * sigma,
+        max_speed=max(0.2 * p.max_speed, p.max_speed - cfg.slow_per_sigma * sigma)))
+
+
+def fly_and_label(task):
+    """Fly one episode; return (samples, episode stats).
+
+    ``task`` is ``(path, cfg, seed, sigma)``: the learner's checkpoint, the
+    :class:`DaggerConfig` (expert, episode length, filter, shield), the scenario's seed and the
+    episode's noise sigma. One torch thread (the workers fly in parallel).
+    """
+    path, cfg, seed, sigma = task
+    torch.set_num_threads(1)
+    from boids_expert.policy import make_policy
+    from swarm_gnn_controller.policy import GnnPolicy
+    from swarm_sim.core.episode import run_episode
+    from swarm_sim.core.noise import NoiseParams
+    from swarm_sim.core.procedural import generate_scenario
+    from swarm_sim.core.safety import SafetyParams
+
+    cache = fly_and_label.__dict__.setdefault('cache', {})
+    if cache.get('path') != path:
+        cache.update(path=path, learner=GnnPolicy.from_checkpoint(path))
+    if cache.get('expert_name') != cfg.expert:
+        cache.update(expert_name=cfg.expert, expert=make_policy(cfg.expert))
+    scenario = generate_scenario(seed)
+    if cfg.duration_s:
+        scenario = scenario.replace(duration_s=cfg.duration_s)
+    policy = LabellingPolicy(cache['learner'], expert_at(cache['expert'], sigma, cfg),
+                             SafetyParams() if cfg.label_shield else None)
+    result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma),
+                         filter_sigma=sigma if cfg.filter else 0.0,
+                         safety=SafetyParams(**cfg.safety) if cfg.shield else None)
+    m = result.metrics
+    stats = {'seed': seed, 'sigma': sigma, 'n_drones': scenario.n_drones,
+             'n_obstacles': len(scenario.obstacles), 'collisions': m['collisions'],
+             'drones_at_goal': m['drones_at_goal'],
+             'all_at_goal': m['drones_at_goal'] == scenario.n_drones}
+    return policy.samples, stats
+
+
+# ----------------------------------------------------------------------------- data
+
+class LabelledViews:
+    """Aggregated single-drone views and the expert's labels, as padded tensors.
+
+    own (S, 4), others (S, K, 4, or 6 with the view's stds) + mask (S, K), goal (S, 2),
+    obstacles (S, M, 2), radii and mask (S, M), label (S, 2) the expert's velocity command
+    [m/s], cmd (S, 2) the learner's.
+    """
+
+    def __init__(self):
+        self.parts = []
+
+    def add(self, samples: list) -> None:
+        """Append samples of :class:`LabellingPolicy`."""
+        self.parts.extend(samples)
+
+    def __len__(self) -> int:
+        return len(self.parts)
+
+    def tensors(self, device) -> dict:
+        """Return the padded tensors of every sample so far."""
+        k = max((len(s[1]) for s in self.parts), default=0)
+        m = max((len(s[3]) for s in self.parts), default=0)
+        n = len(self.parts)
+        width = max((s[1].shape[-1] for s in self.parts), default=4)
+        others = np.zeros((n, k, width), np.float32)
+        others_mask = np.zeros((n, k), bool)
+        obstacles = np.zeros((n, m, 2), np.float32)
+        radii = np.zeros((n, m), np.float32)
+        obstacle_mask = np.zeros((n, m), bool)
+        for i, (_, o, _, obs, r, _, _) in enumerate(self.parts):
+            others[i, :len(o), :o.shape[-1]], others_mask[i, :len(o)] = o, True
+            obstacles[i, :len(obs)], radii[i, :len(obs)], obstacle_mask[i, :len(obs)] = \
+                obs, r, True
+        stack = {name: np.stack([s[j] for s in self.parts]) for j, name in
+                 ((0, 'own'), (2, 'goal'), (5, 'label'), (6, 'cmd'))}
+        out = {**stack, 'others': others, 'others_mask': others_mask, 'obstacles': obstacles,
+               'radii': radii, 'obstacle_mask': obstacle_mask}
+        return {name: torch.from_numpy(a).to(device) for name, a in out.items()}
+
+
+def view_loss(dyn, batch: dict) -> torch.Tensor:
+    """Return the mean squared error of the predicted velocity change, in normalised units."""
+    world = World(batch['goal'], batch['obstacles'], batch['radii'], batch['obstacle_mask'])
+    delta = dyn.local_delta(batch['own'], batch['others'], batch['others_mask'], world)
+    d = dyn.features.dim
+    target = batch['label'] - batch['own'][:, d:]
+    std = dyn.delta_norm.std[-d:]
+    return (((delta[:, d:] - target) / std) ** 2).mean()
+
+
+def closed_loop_error(samples: list) -> float:
+    """Return the mean squared command error [(m/s)^2] of the learner against the labels."""
+    if not samples:
+        return float('nan')
+    label = np.stack([s[5] for s in samples])
+    cmd = np.stack([s[6] for s in samples])
+    return float(((cmd - label) ** 2).sum(-1).mean())
+
+
+# ----------------------------------------------------------------------------- loop
+
+def _fly_round(path, cfg: DaggerConfig, seeds: list, pool, bar=None):
+    sigmas = cfg.noise_sigmas
+    tasks = [(str(path), cfg, s, sigmas[k % len(sigmas)]) for k, s in enumerate(seeds)]
+    results = pool.imap_unordered(fly_and_label, tasks) if pool else map(fly_and_label, tasks)
+    samples, stats = [], []
+    for part, st in results:
+        samples.extend(part)
+        stats.append(st)
+        if bar is not None:
+            bar.update(1)
+    stats.sort(key=lambda s: s['seed'])
+    return samples, stats
+
+
+def _summary(stats: list, by_sigma: bool = True) -> dict:
+    n = len(stats)
+    out = {'episodes': n,
+           'contact_free': sum(s['collisions'] == 0 for s in stats) / n,
+           'all_at_goal': sum(bool(s['all_at_goal']) for s in stats) / n}
+    sigmas = sorted({s['sigma'] for s in stats})
+    if by_sigma and len(sigmas) > 1:   # the same shares per noise level
+        out['by_sigma'] = {f'{x:g}': _summary([s for s in stats if s['sigma'] == x], False)
+                           for x in sigmas}
+    return out
+
+
+def _train_round(dyn, opt, views: LabelledViews, demos, cfg: DaggerConfig, rng, device,
+                 lr_at) -> float:
+    from swarm_gnn_controller.training.data import windows
+    from swarm_gnn_controller.training.train import masked_mse
+
+    data = views.tensors(device)
+    s = len(views)
+    total, steps = 0.0, 0
+    dyn.train()
+    for epoch in range(cfg.epochs_per_round):
+        for g in opt.param_groups:
+            g['lr'] = lr_at(epoch)
+        order = torch.from_numpy(rng.permutation(s)).to(device)
+        for lo in range(0, s, cfg.batch_size):
+            idx = order[lo:lo + cfg.batch_size]
+            loss = view_loss(dyn, {k: v[idx] for k, v in data.items()})
+            if demos is not None:
+                data_d, ref = demos
+                traj = torch.from_numpy(rng.integers(0, len(data_d), cfg.demo_batch_size))
+                start = torch.from_numpy(
+                    rng.integers(0, data_d.boids.shape[1] - 1, cfg.demo_batch_size))
+                states, mask, world = windows(data_d, traj.to(device), start.to(device), 1)
+                pred = dyn.rollout(states[:, 0], mask, world, 1)
+                loss = loss + masked_mse(pred, states[:, 1:], mask) / ref
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(dyn.parameters(), cfg.grad_clip)
+            opt.step()
+            total += float(loss.detach())
+            steps += 1
+    dyn.eval()
+    return total / max(steps, 1)
+
+
+def dagger(cfg: DaggerConfig) -> dict:
+    """Run DAgger as configured; write the checkpoint, report and figure; return the report."""
+    from swarm_sim.core.procedural import seed_range
+
+    t_start = time.perf_counter()
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    device = resolve_device(cfg.device)
+    start = load_checkpoint(cfg.model, device=device)
+    dyn = start.dynamics.to(device)
+    if cfg.uncertainty and not dyn.features.uncertainty:
+        from swarm_gnn_controller.dynamics import with_uncertainty
+        dyn = with_uncertainty(dyn)
+    for p in dyn.parameters():
+        p.requires_grad_(True)
+    demos = None
+    if cfg.demos and cfg.demo_batch_size > 0:
+        from swarm_gnn_controller.training.data import load_npz, persistence_mse
+        data = load_npz(cfg.demos).to(device).trim()
+        demos = (data, persistence_mse(data))
+    seeds = seed_range('train', cfg.rounds * cfg.episodes_per_round, cfg.seed_offset)
+    opt = torch.optim.Adam(dyn.parameters(), lr=cfg.lr)
+    out = Path(cfg.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    views = LabelledViews()
+    history = []
+    total_epochs = cfg.rounds * cfg.epochs_per_round
+
+    def lr_schedule(round_index):
+        def lr_at(epoch):
+            t = (round_index * cfg.epochs_per_round + epoch) / max(total_epochs - 1, 1)
+            return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1 + math.cos(math.pi * t))
+        return lr_at
+
+    import multiprocessing
+
+    from tqdm import tqdm
+
+    pool = (multiprocessing.get_context('spawn').Pool(cfg.workers) if cfg.workers > 1
+            else None)
+    bar = tqdm(total=(cfg.rounds + 1) * cfg.episodes_per_round, unit='episode',
+               desc='dagger', disable=not cfg.progress, file=sys.stderr, dynamic_ncols=True)
+    try:
+        with tempfile.TemporaryDirectory(prefix='.dagger.', dir=out.parent) as tmp:
+            for r in range(cfg.rounds + 1):
+                t0 = time.perf_counter()
+                path = Path(tmp) / f'round{r}.pt'
+                save_checkpoint(path, dyn, start.dt, train_config=start.train_config)
+                block = seeds[r * cfg.episodes_per_round:(r + 1) * cfg.episodes_per_round] \
+                    if r < cfg.rounds else \
+                    seed_range('train', cfg.episodes_per_round,
+                               cfg.seed_offset + cfg.rounds * cfg.episodes_per_round)
+                samples, stats = _fly_round(path, cfg, block, pool, bar)
+                row = {'round': r, 'seeds': [block[0], block[-1]],
+                       'closed_loop_error': closed_loop_error(samples),
+                       'labels_this_round': len(samples), **_summary(stats),
+                       'fly_time_s': time.perf_counter() - t0}
+                if r < cfg.rounds:   # the last flight only measures the final learner
+                    views.add(samples)
+                    t1 = time.perf_counter()
+                    row['train_loss'] = _train_round(dyn, opt, views, demos, cfg, rng, device,
+                                                     lr_schedule(r))
+                    row['labels_total'] = len(views)
+                    row['train_time_s'] = time.perf_counter() - t1
+                history.append(row)
+                msg = (f"dagger: round {r}: closed-loop error {row['closed_loop_error']:.4f} "
+                       f"(m/s)^2, contact-free {row['contact_free']:.2f}, all at goal "
+                       f"{row['all_at_goal']:.2f}, {len(views)} labels")
+                bar.write(msg) if cfg.progress else print(msg, file=sys.stderr, flush=True)
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.close()
+            pool.join()
+    total = time.perf_counter() - t_start
+    config = {**start.train_config, 'dagger': asdict(cfg)}
+    # The imitation stage's metrics (its test split, its curves) describe the starting model.
+    metrics = {'imitation': start.metrics, 'dagger_rounds': history, 'dagger_time_s': total}
+    save_checkpoint(out, dyn, start.dt, train_config=config, metrics=metrics, data=start.data)
+    report = {'checkpoint': str(out), 'started_from': start.source, 'config': asdict(cfg),
+              'rounds': history, 'labels': len(views), 'total_time_s': total}
+    stem = out.with_suffix('')
+    Path(f'{stem}_report.json').write_text(json.dumps(report, indent=2) + '\n')
+    plot_rounds(history, f'{stem}_dagger.png', title=out.stem)
+    return report
+
+
+def plot_rounds(history: list, path: str, title: str = '') -> None:
+    """Save the per-round closed-loop error and flight outcomes."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    rounds = [r['round'] for r in history]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    ax1.semilogy(rounds, [r['closed_loop_error'] for r in history], marker='o')
+    ax1.set_xlabel('round (the learner of round r flies before training on its labels)')
+    ax1.set_ylabel('closed-loop command error [(m/s)^2]')
+    ax1.grid(True, which='both', alpha=0.3)
+    ax2.plot(rounds, [r['contact_free'] for r in history], marker='o', label='no contact')
+    ax2.plot(rounds, [r['all_at_goal'] for r in history], marker='s', label='all at goal')
+    ax2.set_xlabel('round')
+    ax2.set_ylabel("share of the round's episodes (train seeds)")
+    ax2.set_ylim(0, 1.02)
+    ax2.grid(alpha=0.3)
+    ax2.legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser (unset flags leave YAML/defaults untouched)."""
+    p = argparse.ArgumentParser(prog='dagger', description=__doc__.split('\n\n')[0])
+    p.add_argument('--model', default=None, help='learner checkpoint to start from')
+    p.add_argument('--out', default=None, help='checkpoint to write (.pt)')
+    p.add_argument('--config', default=None, help='YAML with DaggerConfig fields')
+    p.add_argument('--expert', default=None, help='Boids preset or YAML (default scaled)')
+    p.add_argument('--demos', default=None, help='demonstration .npz mixed into training')
+    p.add_argument('--rounds', type=int, default=None)
+    p.add_argument('--episodes-per-round', type=int, default=None)
+    p.add_argument('--epochs-per-round', type=int, default=None)
+    p.add_argument('--duration', dest='duration_s', type=float, default=None,
+                   help="episode length [s] (default: the scenario's 15 s)")
+    p.add_argument('--noise-sigmas', nargs='+', type=float, default=None, metavar='SIGMA',
+                   help='perception noise sigmas the learner flies at, one per episode in turn '
+                        '(labels stay those of the expert on the truth; default 0)')
+    p.add_argument('--uncertainty', action='store_true', default=None,
+                   help="give the learner the filter's uncertainty about each neighbour as an "
+                        'input (a model without that input gets it, with zero weights at first)')
+    p.add_argument('--size-per-sigma', type=float, default=None, metavar='M',
+                   help="grow the expert's boid size (its separation distance) by M metres per "
+                        "metre of the episode's noise sigma, so that the labels keep a noisy "
+                        'swarm wider apart (default 0: the same expert at every sigma)')
+    p.add_argument('--slow-per-sigma', type=float, default=None, metavar='V',
+                   help="lower the expert's max speed by V m/s per metre of the episode's sigma "
+                        '(at least a fifth of it is kept; default 0)')
+    p.add_argument('--no-filter', dest='filter', action='store_false', default=None,
+                   help='fly on the raw noisy observations (default: Kalman-filtered)')
+    p.add_argument('--shield', action='store_true', default=None,
+                   help='fly with the safety shield after the learner')
+    p.add_argument('--label-shield', action='store_true', default=None,
+                   help="label with the expert's command after the safety shield, so the "
+                        'learner learns to keep its margins')
+    p.add_argument('--workers', type=int, default=None, help='processes flying episodes')
+    p.add_argument('--threads', type=int, default=None, help='torch threads for training')
+    p.add_argument('--seed', type=int, default=None)
+    p.add_argument('--no-progress', dest='progress', action='store_false', default=None)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of ``ros2 run swarm_gnn_controller dagger``."""
+    args = vars(build_parser().parse_args(argv))
+    yaml_path = args.pop('config')
+    try:
+        cfg = DaggerConfig.from_sources(yaml_path, args)
+        report = dagger(cfg)
+    except (ValueError, OSError, CheckpointError) as exc:
+        print(f'dagger: {exc}', file=sys.stderr)
+        return 1
+    last = report['rounds'][-1]
+    print(json.dumps({'checkpoint': report['checkpoint'], 'labels': report['labels'],
+                      'closed_loop_error': last['closed_loop_error'],
+                      'contact_free': last['contact_free'], 'all_at_goal': last['all_at_goal'],
+                      'total_time_s': round(report['total_time_s'], 1)}))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

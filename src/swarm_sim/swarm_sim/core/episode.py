@@ -1,0 +1,123 @@
+"""In-process episode runner: the ROS graph's loop with the same cores and no ROS.
+
+Per PID step k (sim time t_k = k / pid_hz) it does what the nodes do, in the same order:
+every drone's relay observes the truth through its :class:`NoiseChannel` and its controller
+computes a setpoint on controller ticks; every PID turns its setpoint into rotor speeds; the
+physics advances one PID period. Metrics take every state, as the bring-up's recorder does.
+So a lockstep ROS run and an in-process run of the same scenario and seed give the same
+trajectories (the system tests check it), and experiments can run thousands of episodes fast
+(``--transport inproc``).
+"""
+
+from dataclasses import dataclass, field
+import time
+
+import numpy as np
+
+from swarm_sim.core.guards import SetpointGuard
+from swarm_sim.core.noise import NoiseChannel, NoiseParams
+from swarm_sim.core.physics import DRONE_DRONE, SwarmPhysics
+from swarm_sim.core.pid import DronePid
+from swarm_sim.core.pipeline import DronePipeline
+from swarm_sim.core.reward import EpisodeMetrics, RewardParams
+from swarm_sim.core.safety import SafetyParams
+from swarm_sim.core.world import world_arrays
+
+
+@dataclass(frozen=True)
+class LoopParams:
+    """Parameters of the per-drone loop; the defaults are those of the nodes."""
+
+    ctrl_max_speed: float = 1.5      # [m/s] controller node's max_speed
+    pid_max_speed: float = 2.0       # [m/s] PID node's max_speed
+    setpoint_timeout_s: float = 0.5  # [s] PID node's setpoint_timeout_s
+
+
+@dataclass
+class EpisodeResult:
+    """Trajectories and metrics of one episode."""
+
+    t: np.ndarray           # (T,) [s]
+    position: np.ndarray    # (T, N, 3) [m]
+    velocity: np.ndarray    # (T, N, 3) [m/s]
+    metrics: dict           # the metric keys of summary.json
+    contacts: list = field(default_factory=list)   # physics.ContactEvent of the episode
+    wall_time_s: float = 0.0
+
+
+def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
+                dead_controllers=(), filter_sigma=0.0, safety=None):
+    """Fly one episode of ``scenario`` with ``policy`` on every drone; return EpisodeResult.
+
+    ``noise`` is every relay's channel; ``seed`` (default: the scenario's) seeds the relays as
+    the bring-up does; ``dead_controllers`` lists drones whose controller never answers (their
+    PID failsafe holds position); ``filter_sigma`` > 0 runs each controller's observations
+    through a :class:`swarm_sim.core.perception.ObservationFilter` assuming that noise (the
+    controller node's ``filter_sigma``); ``safety`` (:class:`swarm_sim.core.safety.SafetyParams`)
+    shields every command (the controller node's ``safety_*`` parameters; default off).
+
+    A ``policy`` with a ``see_truth`` method (a labelling policy for privileged imitation,
+    :class:`swarm_gnn_controller.training.dagger.LabellingPolicy`) is handed, just before each
+    ``command``, the same drone's inputs built from the true state instead of its noisy,
+    filtered view (same keyword arguments as ``command``). The flight does not depend on it.
+    """
+    started = time.perf_counter()
+    noise = NoiseParams() if noise is None else noise
+    reward = RewardParams() if reward is None else reward
+    loop = LoopParams() if loop is None else loop
+    safety = SafetyParams(distance=0.0) if safety is None else safety
+    sc = scenario
+    seed = sc.seed if seed is None else int(seed)
+    n = sc.n_drones
+    ids = np.arange(n)
+    world = world_arrays(sc)
+    period_ns = 1_000_000_000 // sc.pid_hz
+    ctrl_every = sc.pid_steps_per_ctrl
+    max_step = round(sc.duration_s * sc.pid_hz)
+    channels = [NoiseChannel(noise, seed, i) for i in ids]
+    pipelines = [DronePipeline(i, policy, filter_sigma, safety, loop.ctrl_max_speed)
+                 for i in ids]
+    guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
+    pids = [DronePid(pid_hz=sc.pid_hz) for _ in ids]
+    metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,
+                             world.obstacle_centres, world.obstacle_radii)
+    reward_every = max(1, round(sc.pid_hz / reward.reward_hz))
+    positions, velocities, contacts = [], [], []
+    with SwarmPhysics.from_scenario(sc) as physics:
+        for k in range(max_step + 1):
+            state = physics.state()
+            t_ns = k * period_ns
+            positions.append(state.position)
+            velocities.append(state.velocity)
+            metrics.add_state(k / sc.pid_hz, state.position, score=k % reward_every == 0)
+            if k == max_step:
+                break
+            if k % ctrl_every == 0:
+                # Handed to a labelling policy's see_truth; the flight does not depend on it.
+                truth = (state.position, state.velocity, world.goal, world.obstacle_centres)
+                for i in ids:
+                    obs = channels[i].observe(ids, state.position, state.velocity, world.goal,
+                                              world.obstacle_centres)
+                    if i in dead_controllers:
+                        continue
+                    own = np.array([state.position[i, 0], state.position[i, 1],
+                                    state.velocity[i, 0], state.velocity[i, 1]])
+                    v = pipelines[i].step(k / sc.pid_hz, own, ids, obs.position, obs.velocity,
+                                          obs.goal, obs.obstacle_centres,
+                                          world.obstacle_radii, truth=truth)
+                    guards[i].set(t_ns, v)
+            rpm = np.empty((n, 4))
+            position, quaternion, velocity = (a.tolist() for a in (
+                state.position, state.quaternion, state.velocity))
+            for i in ids:   # one drone at a time, as the PID nodes do
+                target = guards[i].target(t_ns, state.position[i, :2])
+                rpm[i] = pids[i].compute(position[i], quaternion[i], velocity[i], target,
+                                         sc.altitude)
+            for event in physics.step(rpm, sc.physics_steps_per_pid):
+                contacts.append(event)
+                other = event.b if event.kind == DRONE_DRONE else None
+                metrics.add_collision((k + 1) / sc.pid_hz, event.a, other)
+    return EpisodeResult(
+        t=np.arange(len(positions)) / sc.pid_hz, position=np.array(positions),
+        velocity=np.array(velocities), metrics=metrics.summary(), contacts=contacts,
+        wall_time_s=time.perf_counter() - started)

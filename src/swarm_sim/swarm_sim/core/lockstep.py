@@ -1,0 +1,233 @@
+"""The wait-and-timeout decisions of the simulator and PID nodes, on the caller's clock (no ROS).
+
+Each class here holds the state of one wait and answers "go on, wait, re-send or give up?" for a
+time ``now`` [s] that the caller passes in. The nodes pass ``time.monotonic()``; the unit tests
+pass numbers, so every timeout is tested without rclpy and without sleeping.
+
+- :class:`StepBarrier`: the simulator's lockstep barrier. A step advances once every drone that
+  is live (its PID is up) and responsive has sent its motor command for the step; a drone that
+  lets a step time out is not waited for again until it answers; the state is re-sent while
+  nothing comes.
+- :class:`TickMonitor`: the simulator's real-time pacing (intervals between ticks, missed
+  periods).
+- :class:`CommandWait`: a PID node's wait on a controller tick for that tick's ``cmd_vel``, and
+  whether its controller is up, gone, or not discovered yet.
+"""
+
+import numpy as np
+
+
+class StepBarrier:
+    """The simulator's lockstep barrier over the motor commands of ``n`` drones.
+
+    Args:
+        n: number of drones.
+        step_timeout_s: longest wait for a step's commands [s wall].
+        first_step_timeout_s: the same for step 0, while the nodes may still be discovering each
+            other (the longer of the two applies) [s wall].
+        resend_s: re-publish the current state after this long without progress [s wall].
+        startup_timeout_s: start the episode after this long even if not every drone's PID
+            is connected [s wall].
+        live_check_s: how often to ask the graph which PIDs are up [s wall].
+        now: the time of creation, from which ``startup_timeout_s`` counts [s wall].
+
+    """
+
+    WAIT, ADVANCE, GIVE_UP, RESEND = 'wait', 'advance', 'give up', 'resend'
+
+    def __init__(self, n, step_timeout_s, first_step_timeout_s, resend_s, startup_timeout_s=30.0,
+                 live_check_s=0.2, now=0.0):
+        self.step_timeout_s = float(step_timeout_s)
+        self.first_step_timeout_s = float(first_step_timeout_s)
+        self.resend_s = float(resend_s)
+        self.startup_timeout_s = float(startup_timeout_s)
+        self.live_check_s = float(live_check_s)
+        self.received = np.zeros(n, dtype=bool)      # this step's command came
+        self.live = np.ones(n, dtype=bool)           # the drone's PID is up
+        self.unresponsive = np.zeros(n, dtype=bool)  # let a step time out; not waited for
+        self.step_started = None    # [s] when the current step's wait began
+        self.last_publish = None    # [s] when the state was last published (None: never)
+        self._created = now
+        self._live_checked = None
+
+    # -- episode and steps ------------------------------------------------------------------
+
+    def reset(self, now):
+        """Start a new episode at step 0 (every drone waited for again)."""
+        self.received[:] = False
+        self.unresponsive[:] = False
+        self.step_started = now
+        self.last_publish = None
+
+    def start_due(self, now, ready):
+        """Return whether the episode should start: every PID ``ready``, or the wait is over."""
+        return bool(ready) or now - self._created > self.startup_timeout_s
+
+    def begin_wait(self, now):
+        """Start the current step's wait at ``now`` (the episode's first step, once started)."""
+        self.step_started = now
+
+    def advanced(self, now):
+        """Note that the simulator stepped: the next step's wait begins."""
+        self.received[:] = False
+        self.step_started = now
+
+    def published(self, now):
+        """Note that the state was published at ``now``."""
+        self.last_publish = now
+
+    # -- inputs -----------------------------------------------------------------------------
+
+    def answers_again(self, drone, command_step, step):
+        """Return True if ``drone``, not waited for, answers again (waited for from now on).
+
+        A command for the current step or the one before counts: the drone keeps up again.
+        """
+        if self.unresponsive[drone] and command_step >= step - 1:
+            self.unresponsive[drone] = False
+            return True
+        return False
+
+    def arrived(self, drone):
+        """Note that ``drone``'s command for the current step came."""
+        self.received[drone] = True
+
+    def live_check_due(self, now):
+        """Return whether it is time to ask the graph again which PIDs are up."""
+        return self._live_checked is None or now - self._live_checked > self.live_check_s
+
+    def set_live(self, live, now):
+        """Take the graph's answer: ``live`` (n,) bool, whether each drone's PID is up."""
+        self.live = np.asarray(live, dtype=bool)
+        self._live_checked = now
+
+    # -- decisions --------------------------------------------------------------------------
+
+    def all_in(self):
+        """Return whether every drone waited for has sent its command for this step."""
+        return bool(np.all(self.received | ~self.live | self.unresponsive))
+
+    def timeout_s(self, step):
+        """Return the wait for ``step``'s commands [s]: longer for step 0 (discovery)."""
+        if step:
+            return self.step_timeout_s
+        return max(self.step_timeout_s, self.first_step_timeout_s)
+
+    def resend_due(self, now):
+        """Return whether the state should be published again (nothing for ``resend_s``)."""
+        return self.last_publish is None or now - self.last_publish > self.resend_s
+
+    def waited(self, now):
+        """Return how long the current step has waited [s]."""
+        return now - self.step_started
+
+    def decide(self, now, step):
+        """Return ADVANCE, GIVE_UP (advance without the slow drones), RESEND or WAIT."""
+        if self.all_in():
+            return self.ADVANCE
+        if self.waited(now) > self.timeout_s(step):
+            return self.GIVE_UP
+        if self.resend_due(now):
+            return self.RESEND
+        return self.WAIT
+
+    def give_up(self):
+        """Stop waiting for the drones that let this step time out; return their ids."""
+        slow = ~self.received & self.live & ~self.unresponsive
+        self.unresponsive |= slow
+        return np.flatnonzero(slow)
+
+
+class TickMonitor:
+    """Real-time pacing: the intervals between the simulator's ticks, and the missed periods.
+
+    ``period_s`` is the tick period [s wall]; a tick later than 1.5 periods after the one
+    before missed at least one period.
+    """
+
+    def __init__(self, period_s):
+        self.period_s = float(period_s)
+        self.last = None
+
+    def tick(self, now):
+        """Note a tick at ``now``; return ``(interval [s] or None for the first, missed)``."""
+        last, self.last = self.last, now
+        if last is None:
+            return None, False
+        interval = now - last
+        return interval, interval > 1.5 * self.period_s
+
+
+class CommandWait:
+    """A PID node's wait for its controller's ``cmd_vel`` on a controller tick.
+
+    A controller that was discovered and is gone (no ``cmd_vel`` publisher for ``gone_after_s``;
+    a graph query can miss a live publisher for a moment) is not waited for, and neither is one
+    that let a tick time out, until it sends again. Start-up (no controller seen yet, or tick 0,
+    which a controller that is up may still be unable to answer) gets the longer of the two
+    waits.
+
+    Args:
+        cmd_wait_timeout_s: longest wait for a tick's setpoint [s wall].
+        first_tick_wait_s: longest wait at start-up [s wall].
+        gone_after_s: a controller without a publisher for this long is gone [s wall].
+        check_every_s: how often to ask the graph for the publisher [s wall].
+
+    """
+
+    WAIT, GONE, TIMED_OUT = 'wait', 'gone', 'timed out'
+
+    def __init__(self, cmd_wait_timeout_s, first_tick_wait_s, gone_after_s=1.0,
+                 check_every_s=0.2):
+        self.cmd_wait_timeout_s = float(cmd_wait_timeout_s)
+        self.first_tick_wait_s = float(first_tick_wait_s)
+        self.gone_after_s = float(gone_after_s)
+        self.check_every_s = float(check_every_s)
+        self.seen = False           # a cmd_vel publisher was ever seen
+        self.live = False           # one was seen within gone_after_s
+        self.unresponsive = False   # the controller let a tick time out
+        self.since = None           # [s] when the pending tick's wait began
+        self._last_seen = None
+        self._checked = None
+
+    def check_due(self, now):
+        """Return whether it is time to ask the graph for the ``cmd_vel`` publisher again."""
+        return self._checked is None or now - self._checked > self.check_every_s
+
+    def publishers(self, count, now):
+        """Take the graph's answer: ``count`` publishers of ``cmd_vel`` at ``now``."""
+        if count > 0:
+            self._last_seen = now
+            self.seen = True
+        self.live = self._last_seen is not None and now - self._last_seen < self.gone_after_s
+        self._checked = now
+
+    def expects(self):
+        """Return whether a tick should wait for the controller (lockstep, or step 0)."""
+        return not self.unresponsive and (self.live or not self.seen)
+
+    def begin(self, now):
+        """Start waiting for a tick's setpoint at ``now``."""
+        self.since = now
+
+    def answered(self):
+        """Note that the controller sent a setpoint: it is waited for again."""
+        self.unresponsive = False
+
+    def limit_s(self, tick_ns):
+        """Return the wait for the setpoint of the tick at ``tick_ns`` [s]."""
+        if not self.seen or tick_ns == 0:
+            return max(self.cmd_wait_timeout_s, self.first_tick_wait_s)
+        return self.cmd_wait_timeout_s
+
+    def decide(self, now, tick_ns):
+        """Return WAIT, GONE (answer now: the controller is gone) or TIMED_OUT (answer now).
+
+        TIMED_OUT also marks the controller unresponsive.
+        """
+        if self.seen and not self.live:
+            return self.GONE
+        if now - self.since > self.limit_s(tick_ns):
+            self.unresponsive = True
+            return self.TIMED_OUT
+        return self.WAIT

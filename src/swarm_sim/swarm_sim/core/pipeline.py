@@ -1,0 +1,163 @@
+"""One drone's control pipeline: filter, policy, shield, speed clip (no ROS).
+
+Every place that flies a drone runs this one object: the controller node
+(:mod:`swarm_sim.ros.nodes.controller_node`) on each controller tick, the in-process runner
+(:func:`swarm_sim.core.episode.run_episode`) and the reinforcement-learning environment
+(``swarm_gnn_controller.training.rl_env``). So the ROS graph, the in-process runs and training
+see a drone's inputs and clip its outputs the same way, bit for bit.
+
+Per tick, :meth:`DronePipeline.step` does, for the drone's noisy view of the others and of the
+world:
+
+1. :class:`~swarm_sim.core.perception.ObservationFilter` (``filter_sigma`` > 0) smooths the view
+   and says how uncertain each estimate is;
+2. the policy maps the drone's local inputs (:func:`policy_inputs`) to a velocity setpoint;
+3. the safety shield (:func:`swarm_sim.core.safety.shield`) bounds the closing speed to every
+   perceived neighbour and obstacle;
+4. the horizontal speed is clipped to ``max_speed``.
+
+:meth:`perceive` and :meth:`guard` are steps 1-2's inputs and steps 3-4 on their own, for a
+caller that evaluates the policy for many drones in one batch (the RL environment).
+"""
+
+from dataclasses import dataclass
+import inspect
+
+import numpy as np
+
+from swarm_sim.core.guards import clip_speed
+from swarm_sim.core.perception import ObservationFilter
+from swarm_sim.core.safety import SafetyParams, shield
+
+
+def policy_inputs(drone_id, own, ids, position, velocity, goal, obstacle_centres,
+                  obstacle_radii, position_std=None, velocity_std=None):
+    """Return the keyword arguments of ``policy.command`` for one drone (batch of one).
+
+    ``own`` (4,) the drone's own x, y, vx, vy (perfect); ``ids`` (N,), ``position`` and
+    ``velocity`` (N, 3) the observed swarm (the drone's own row is dropped); ``goal`` (3,),
+    ``obstacle_centres`` (M, 3) and ``obstacle_radii`` (M,) the observed world;
+    ``position_std`` and ``velocity_std`` (N,) the uncertainty of each row's estimate
+    (:class:`swarm_sim.core.perception.ObservationFilter`), passed on as ``others_std`` (1, K, 2)
+    when given.
+    """
+    others = np.asarray(ids) != drone_id
+    obs = np.concatenate([position[others, :2], velocity[others, :2]], axis=1)
+    inputs = {
+        'own': np.asarray(own, dtype=float)[None],
+        'others': obs[None],
+        'others_mask': np.ones((1, len(obs)), dtype=bool),
+        'goal': np.asarray(goal, dtype=float)[None, :2],
+        'obstacles': np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[None, :, :2],
+        'obstacle_radii': np.asarray(obstacle_radii, dtype=float)[None],
+    }
+    if position_std is not None:
+        vstd = np.zeros(len(ids)) if velocity_std is None else velocity_std
+        inputs['others_std'] = np.stack([np.asarray(position_std, dtype=float)[others],
+                                         np.asarray(vstd, dtype=float)[others]], axis=1)[None]
+    return inputs
+
+
+def takes_uncertainty(policy):
+    """Return whether ``policy.command`` takes ``others_std`` (the estimates' uncertainty).
+
+    The GNN and Boids policies do; a policy written before that keyword is handed the inputs
+    it knows.
+    """
+    try:
+        return 'others_std' in inspect.signature(policy.command).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+@dataclass(frozen=True)
+class _View:
+    """What the last :meth:`DronePipeline.perceive` saw, for the shield."""
+
+    own: np.ndarray
+    ids: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    goal: np.ndarray
+    obstacle_centres: np.ndarray
+    obstacle_radii: np.ndarray
+    position_std: tuple
+    velocity_std: np.ndarray
+
+
+class DronePipeline:
+    """The control pipeline of drone ``drone_id``.
+
+    Args:
+        drone_id: the drone's id (its row in the ``ids`` it is handed).
+        policy: an object with ``command(own, others, others_mask, goal, obstacles,
+            obstacle_radii)`` over a leading batch axis, optionally ``others_std=`` (then it is
+            handed the filter's uncertainty per neighbour) and ``see_truth(**inputs)`` (then
+            :meth:`step` hands it the inputs built from the true state, given ``truth``); None
+            for a caller that only uses :meth:`perceive` and :meth:`guard`.
+        filter_sigma: noise sigma the Kalman filter assumes [m, m/s]; 0: no filter.
+        safety: :class:`~swarm_sim.core.safety.SafetyParams`; None: no shield.
+        max_speed: clip of the commanded horizontal speed [m/s]; 0: no clip.
+
+    """
+
+    def __init__(self, drone_id, policy=None, filter_sigma=0.0, safety=None, max_speed=1.5):
+        self.drone_id = int(drone_id)
+        self.policy = policy
+        self.filter = ObservationFilter(filter_sigma)
+        self.safety = SafetyParams(distance=0.0) if safety is None else safety
+        self.max_speed = float(max_speed)
+        self.uncertain = policy is not None and takes_uncertainty(policy)
+        self._see_truth = getattr(policy, 'see_truth', None)
+        self._view = None
+
+    def reset(self):
+        """Forget the previous episode (the filter's tracks)."""
+        self.filter.reset()
+        self._view = None
+
+    def perceive(self, t_s, own, ids, position, velocity, goal, obstacle_centres,
+                 obstacle_radii):
+        """Filter one observation; return the policy's keyword arguments (a batch of one).
+
+        ``t_s`` the observation's sim time [s]; ``own`` (4,) the drone's own x, y, vx, vy
+        (perfect); ``ids`` (N,), ``position`` and ``velocity`` (N, 3) the observed swarm (the
+        drone's own row, if there, is dropped); ``goal`` (3,), ``obstacle_centres`` (M, 3) and
+        ``obstacle_radii`` (M,) the observed world.
+        """
+        seen = self.filter(t_s, ids, position, velocity, goal, obstacle_centres)
+        position_std, velocity_std = self.filter.position_std(), self.filter.velocity_std()
+        self._view = _View(own, ids, *seen, obstacle_radii, position_std, velocity_std)
+        std = (position_std[0], velocity_std) if self.uncertain else ()
+        return policy_inputs(self.drone_id, own, ids, *seen, obstacle_radii, *std)
+
+    def guard(self, velocity):
+        """Return the command (2,) [m/s]: ``velocity`` shielded against the last view, clipped."""
+        view = self._view
+        if view is None:
+            raise RuntimeError('DronePipeline.guard before perceive: nothing was observed')
+        velocity = shield(velocity, self.drone_id, view.own, view.ids, view.position,
+                          view.obstacle_centres, view.obstacle_radii, view.position_std,
+                          self.safety, others_velocity=view.velocity,
+                          velocity_std=view.velocity_std, goal=view.goal)
+        return clip_speed(velocity, self.max_speed)
+
+    def truth_inputs(self, own, ids, position, velocity, goal, obstacle_centres,
+                     obstacle_radii):
+        """Return the policy's keyword arguments built from the true state (no filter)."""
+        perfect = (np.zeros(len(ids)), np.zeros(len(ids))) if self.uncertain else ()
+        return policy_inputs(self.drone_id, own, ids, position, velocity, goal,
+                             obstacle_centres, obstacle_radii, *perfect)
+
+    def step(self, t_s, own, ids, position, velocity, goal, obstacle_centres, obstacle_radii,
+             truth=None):
+        """Return the drone's command (2,) [m/s] for one observation (see :meth:`perceive`).
+
+        ``truth``: ``(position, velocity, goal, obstacle_centres)`` of the true state, handed
+        to a policy's ``see_truth`` (privileged labels; the command does not depend on it).
+        """
+        inputs = self.perceive(t_s, own, ids, position, velocity, goal, obstacle_centres,
+                               obstacle_radii)
+        if self._see_truth is not None and truth is not None:
+            self._see_truth(**self.truth_inputs(own, ids, *truth, obstacle_radii))
+        return self.guard(self.policy.command(**inputs)[0])

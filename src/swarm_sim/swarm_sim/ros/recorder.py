@@ -1,0 +1,331 @@
+"""Record every topic of the graph to an MCAP file (what rosbag2 writes; Foxglove reads it).
+
+Serialized messages are written as they arrive (raw CDR, no deserialization), with the
+``ros2msg`` schema of each type assembled from the ``.msg`` files of the ament index the way
+rosbag2 does (the files parsed by ``rosidl_adapter``; read back with ``mcap_ros2``, see the
+tests). Topics are discovered while the graph runs; each subscription mirrors the
+reliability and durability of the topic's publishers, so latched topics are recorded too.
+
+``swarm_up --record`` calls :func:`check_schemas` before it starts a node, so an environment
+whose ament index lacks a package of :data:`GRAPH_MESSAGE_TYPES` fails at once, in one line;
+a type met at run time whose schema cannot be assembled is logged once and not recorded. The
+file is written under a temporary name beside its own and renamed once finished: the run folder
+holds a complete MCAP or none.
+"""
+
+import contextlib
+import importlib
+import os
+from pathlib import Path
+import sys
+import time
+
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+
+#: Every message type the stack's graph carries: the types of its nodes' ``create_publisher``
+#: calls, and rclpy's own ``/rosout`` and ``/parameter_events`` of every node.
+GRAPH_MESSAGE_TYPES = (
+    'rcl_interfaces/msg/Log',                 # /rosout (every node)
+    'rcl_interfaces/msg/ParameterEvent',      # /parameter_events (every node)
+    'rosgraph_msgs/msg/Clock',                # /clock (sim_node)
+    'nav_msgs/msg/Odometry',                  # /drone<i>/odom (sim_node)
+    'geometry_msgs/msg/TwistStamped',         # /drone<i>/cmd_vel (the controllers)
+    'diagnostic_msgs/msg/DiagnosticArray',    # /diagnostics (every node's Health)
+    'swarm_msgs/msg/SwarmState',              # /swarm/states, /drone<i>/observed_states
+    'swarm_msgs/msg/World',                   # /swarm/world, /drone<i>/observed_world
+    'swarm_msgs/msg/SwarmEvent',              # /swarm/events (sim_node)
+    'swarm_msgs/msg/SwarmMetrics',            # /swarm/metrics (metrics_node)
+    'swarm_msgs/msg/MotorCommand',            # /drone<i>/motor_rpm (pid_node)
+)
+
+_SEPARATOR = '=' * 80
+
+
+class SchemaError(LookupError):
+    """The schema of a message type cannot be assembled (one line; ``package``: the missing one).
+
+    A LookupError, as ament_index_python's PackageNotFoundError (a KeyError) is.
+    """
+
+    def __init__(self, message, ros_type, package=None):
+        super().__init__(message)
+        self.ros_type = ros_type
+        self.package = package
+
+    def __str__(self):
+        return self.args[0]
+
+
+def _msg_file(ros_type):
+    from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+
+    try:
+        package, kind, name = ros_type.split('/')
+    except ValueError:
+        raise SchemaError(f'{ros_type!r} is not a package/msg/Name type', ros_type) from None
+    try:
+        share = get_package_share_directory(package)
+    except PackageNotFoundError:
+        raise SchemaError(f"package '{package}' is not on AMENT_PREFIX_PATH", ros_type,
+                          package) from None
+    return Path(share) / kind / f'{name}.msg'
+
+
+def _read_msg(ros_type):
+    path = _msg_file(ros_type)
+    try:
+        return path.read_text()
+    except (OSError, UnicodeError) as error:
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else error
+        raise SchemaError(f'cannot read {path}: {reason}', ros_type) from None
+
+
+def _field_types(text, ros_type):
+    """Yield the ``pkg/msg/Name`` types of the non-primitive fields of ``ros_type``'s ``.msg``.
+
+    The text is parsed by rosidl_adapter, the parser of ROS's own interface generators.
+    """
+    from rosidl_adapter.parser import InvalidSpecification, parse_message_string
+
+    package, _, name = ros_type.split('/')
+    try:
+        spec = parse_message_string(package, name, text)
+    except (InvalidSpecification, ValueError) as error:
+        raise SchemaError(f'{ros_type}: the .msg file does not parse: {error}', ros_type) \
+            from None
+    for field in spec.fields:
+        if not field.type.is_primitive_type():
+            yield f'{field.type.pkg_name}/msg/{field.type.type}'
+
+
+def message_definition(ros_type):
+    """Return the full ``ros2msg`` definition of ``pkg/msg/Name`` with its dependencies.
+
+    Raises :class:`SchemaError` naming ``ros_type`` when a ``.msg`` file of it or of a type it
+    uses cannot be found or read.
+    """
+    main = _read_msg(ros_type)
+    parts, seen, queue = [main], {ros_type}, list(_field_types(main, ros_type))
+    while queue:
+        dep = queue.pop(0)
+        if dep in seen:
+            continue
+        seen.add(dep)
+        try:
+            text = _read_msg(dep)
+        except SchemaError as error:
+            raise SchemaError(f'{ros_type} uses {dep}: {error}', ros_type,
+                              error.package) from None
+        package, _, name = dep.split('/')
+        parts.append(f'{_SEPARATOR}\nMSG: {package}/{name}\n{text}')
+        queue.extend(_field_types(text, dep))
+    return '\n'.join(parts)
+
+
+def check_schemas(types=GRAPH_MESSAGE_TYPES):
+    """Check that every type of ``types`` has a schema and a Python class: the recorder needs both.
+
+    Raises :class:`SchemaError` otherwise, in one line: which types, what is wrong, what to do.
+    """
+    failures = []
+    for ros_type in types:
+        try:
+            message_definition(ros_type)
+            _message_class(ros_type)
+        except SchemaError as error:
+            failures.append(error)
+    if not failures:
+        return
+    first = failures[0]
+    more = f" (and {len(failures) - 1} more of the graph's types)" if len(failures) > 1 else ''
+    missing = sorted({error.package for error in failures if error.package})
+    if missing:
+        what = (f"package{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                f"{'are' if len(missing) > 1 else 'is'} not on AMENT_PREFIX_PATH")
+        todo = _prefix_hint(missing)
+    else:
+        what, todo = str(first), 'rebuild the workspace and source install/setup.bash'
+    raise SchemaError(f'no schema for {first.ros_type}{more}: {what}; {todo}',
+                      first.ros_type, first.package)
+
+
+def _prefix_hint(packages):
+    """Say what to do about ``packages`` missing from the ament index (a prefix that has them)."""
+    for prefix in dict.fromkeys((os.environ.get('VIRTUAL_ENV'), sys.prefix, '/opt/ros/jazzy')):
+        index = Path(prefix or '/nonexistent') / 'share' / 'ament_index' / 'resource_index'
+        if prefix and all((index / 'packages' / package).is_file() for package in packages):
+            if (Path(prefix) / 'setup.bash').is_file():
+                return f'source {prefix}/setup.bash (then install/setup.bash) and rerun'
+            return (f"they are in {prefix}: enter the workspace's environment with 'source "
+                    "scripts/setup.bash' (it puts that prefix on AMENT_PREFIX_PATH) and rerun")
+    return ("enter the workspace's environment with 'source scripts/setup.bash' (or source the "
+            'ROS 2 setup.bash) and rerun')
+
+
+class McapRecorder:
+    """Subscribes to every topic that appears and writes what arrives to ``path``.
+
+    The file is written as ``.<name>.part`` in the same folder and renamed to ``path`` once
+    :meth:`close` finished it, so ``path`` is always a complete MCAP or absent. :meth:`close`
+    finishes what was recorded whatever ended the run (the episode's end, Ctrl-C, an exception
+    elsewhere): every message in it is whole. It deletes the partial file instead when writing
+    it failed (a full disk: what is on disk may end inside a record), as :meth:`abort` does. A
+    process killed outright leaves only the ``.part`` file; a ``path`` left by an earlier run is
+    deleted when recording starts. A topic whose type has no schema (see
+    :func:`message_definition`) is logged once per type and not recorded.
+    """
+
+    def __init__(self, node, path, scan_period_s=0.5):
+        from mcap.writer import CompressionType, Writer
+        from rclpy.clock import Clock, ClockType
+
+        self.node = node
+        self.path = Path(path)
+        self.partial_path = self.path.with_name(f'.{self.path.name}.part')
+        self._schemas = {}
+        self._channels = {}
+        self._subscriptions = []
+        self._timer = None
+        self._done = False     # closed or aborted: takes no more messages
+        self._failed = False   # a write to the file raised: it cannot be finished
+        self.skipped = {}        # topic -> its type, which cannot be recorded
+        self.unrecordable = {}   # type -> why (logged once)
+        self.count = 0
+        self.kept = False      # close() gave the finished file its name
+        self._stream = open(self.partial_path, 'wb')
+        try:
+            self.path.unlink(missing_ok=True)   # an earlier run's: the folder holds this run's
+            self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
+            self._writing(self._writer.start, profile='ros2', library='swarm_sim recorder')
+            self._timer = node.create_timer(scan_period_s, self._scan,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._scan()
+        except BaseException:
+            self.abort()
+            raise
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, value, traceback):
+        self.close()
+
+    def _writing(self, call, *args, **kwargs):
+        """Call a method of the writer; a failure marks the file as one not to finish."""
+        try:
+            return call(*args, **kwargs)
+        except BaseException:
+            self._failed = True
+            raise
+
+    def _scan(self):
+        if self._done:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._channels or topic in self.skipped or len(types) != 1 or \
+                    topic.endswith('/_action/status'):
+                continue
+            publishers = self.node.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            ros_type = types[0]
+            try:
+                msg_class = _message_class(ros_type)
+                definition = None if ros_type in self._schemas else message_definition(ros_type)
+            except (LookupError, OSError, ValueError, ImportError, AttributeError) as error:
+                self._skip(topic, ros_type, error)   # SchemaError, or anything a type may raise
+                continue
+            if definition is not None:
+                self._schemas[ros_type] = self._writing(
+                    self._writer.register_schema, name=ros_type.replace('/msg/', '/'),
+                    encoding='ros2msg', data=definition.encode())
+            channel = self._writing(self._writer.register_channel, topic=topic,
+                                    message_encoding='cdr', schema_id=self._schemas[ros_type])
+            self._channels[topic] = channel
+            self._subscriptions.append(self.node.create_subscription(
+                msg_class, topic, lambda data, c=channel: self._write(c, data),
+                _mirror_qos(publishers), raw=True))
+
+    def _skip(self, topic, ros_type, error):
+        self.skipped[topic] = ros_type
+        if ros_type in self.unrecordable:
+            return
+        self.unrecordable[ros_type] = str(error)
+        self.node.get_logger().warning(
+            f'recorder: not recording {topic} nor any other {ros_type} topic: {error}')
+
+    def _write(self, channel, data):
+        if self._done:
+            return
+        now = time.time_ns()
+        self._writing(self._writer.add_message, channel_id=channel, log_time=now,
+                      publish_time=now, data=bytes(data), sequence=self.count)
+        self.count += 1
+
+    def _stop(self):
+        """Take no more messages: drop the scan timer and the subscriptions."""
+        self._done = True   # keeps the callbacks out, whatever follows
+        subscriptions, timer = self._subscriptions, self._timer
+        self._subscriptions, self._timer = [], None
+        with contextlib.suppress(Exception):   # after Ctrl-C the context may be gone
+            for subscription in subscriptions:
+                self.node.destroy_subscription(subscription)
+            if timer is not None:
+                self.node.destroy_timer(timer)
+
+    def close(self):
+        """Finish the file (the summary section makes it indexable) and rename it to ``path``.
+
+        After a failed write, or should finishing fail, the partial file is deleted instead
+        (the latter raises); returns whether ``path`` holds the recording.
+        """
+        if self._done:
+            return self.kept
+        self._stop()
+        if self._failed:
+            self.node.get_logger().error(
+                f'recorder: writing {self.partial_path} failed: deleted it, no recording')
+            self._discard()
+            return False
+        try:
+            self._writer.finish()
+            self._stream.close()
+            os.replace(self.partial_path, self.path)
+        except BaseException:
+            self._discard()
+            raise
+        self.kept = True
+        return True
+
+    def abort(self):
+        """Stop recording and delete the partial file; ``path`` is left as it was."""
+        if not self._done:
+            self._stop()
+        self._discard()
+
+    def _discard(self):
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+        self.partial_path.unlink(missing_ok=True)
+
+
+def _message_class(ros_type):
+    """Return the Python class of ``pkg/msg/Name``; raise :class:`SchemaError` if there is none."""
+    try:
+        package, kind, name = ros_type.split('/')
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ValueError, ImportError, AttributeError) as error:
+        raise SchemaError(f'no Python class for {ros_type}: {error}', ros_type) from None
+
+
+def _mirror_qos(publishers):
+    reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
+    latched = any(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                  for p in publishers)
+    return QoSProfile(
+        depth=100,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)

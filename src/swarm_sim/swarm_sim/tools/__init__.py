@@ -1,0 +1,1 @@
+"""Command-line tools: bring-up (swarm_up), experiments, noise injection and the input flood."""

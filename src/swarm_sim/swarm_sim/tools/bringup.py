@@ -1,0 +1,321 @@
+"""Bringing up the swarm graph: which nodes, with which parameters, as processes or composed.
+
+No launch files: :func:`plan_graph` lists the nodes of DESIGN.md's topic graph for a scenario
+(simulator, metrics, and per drone a noise relay, a controller and a PID), and the graph runs
+
+- one process per node (:class:`ProcessGraph`), each started as ``ros2 run`` would: the
+  executable resolved through the ament index, parameters as ``--ros-args``; or
+- composed in this process on one executor (:class:`ComposedGraph`), the node classes found
+  through the ``swarm_stack.nodes`` entry points of the packages.
+"""
+
+from dataclasses import dataclass
+import fnmatch
+from importlib.metadata import entry_points
+import os
+from pathlib import Path
+import shlex
+import signal
+import subprocess
+import time
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """A controller implementation: its node and the parameter that selects its model."""
+
+    package: str
+    executable: str
+    model_param: str
+    default_model: str
+
+
+CONTROLLERS = {
+    'gnn': ControllerKind('swarm_gnn_controller', 'gnn_controller', 'model', 'gnn_general_fast'),
+    'boids': ControllerKind('boids_expert', 'boids_controller', 'preset', 'default'),
+}
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph: ``ros2 run PACKAGE EXECUTABLE`` in ``namespace`` with ``params``."""
+
+    package: str
+    executable: str
+    name: str
+    namespace: str
+    params: tuple   # ((name, value), ...)
+
+    @property
+    def label(self):
+        """Fully qualified node name, e.g. ``/drone1/controller``."""
+        return f'{self.namespace.rstrip("/")}/{self.name}'
+
+    @property
+    def is_simulator(self):
+        """Whether this is the simulator, the node every other one waits for."""
+        return self.package == 'swarm_sim' and self.executable == 'sim_node'
+
+    @property
+    def drone_id(self):
+        """Drone id of a per-drone node, else None."""
+        ns = self.namespace.strip('/')
+        return int(ns[len('drone'):]) if ns.startswith('drone') else None
+
+    def ros_args(self):
+        """Return the ``--ros-args`` part of the command line."""
+        args = ['--ros-args', '-r', f'__ns:={self.namespace}', '-r', f'__node:={self.name}']
+        for key, value in self.params:
+            args += ['-p', f'{key}:={_param_text(value)}']
+        return args
+
+
+def _param_text(value):
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
+               filter_sigma=0.0, shield=False):
+    """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
+
+    ``noise`` is a :class:`swarm_sim.core.noise.NoiseParams` for every relay; ``seed`` seeds the
+    episode and, combined with each drone id, its relay's noise; ``filter_sigma`` is every
+    controller's observation filter (0: none); ``shield`` turns on every controller's safety
+    shield with the defaults of :class:`swarm_sim.core.safety.SafetyParams`.
+    """
+    from swarm_sim.core.noise import NoiseParams
+    from swarm_sim.core.safety import SafetyParams
+
+    kind = CONTROLLERS[controller]
+    model = model or kind.default_model
+    noise = noise or NoiseParams()
+    seed = scenario.seed if seed is None else int(seed)
+    clock = scenario.clock
+    rates = (('clock', clock), ('pid_hz', scenario.pid_hz))
+    # Step 0 waits for the whole graph: each odom read by a PID and a controller, the states by
+    # every relay, the metrics node and the bring-up's recorder. /clock at the controller rate:
+    # control keys on message stamps, and 3N+1 clock callbacks per PID step are not free.
+    sim_params = [('scenario', str(scenario_file)), ('n_drones', scenario.n_drones),
+                  ('clock', clock), ('seed', seed), ('duration_s', float(scenario.duration_s)),
+                  ('min_odom_subscribers', 2), ('min_state_subscribers', scenario.n_drones + 2),
+                  ('clock_hz', scenario.ctrl_hz)]
+    specs = [
+        NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
+        NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',
+                 (*rates, ('use_sim_time', True))),
+    ]
+    noise_params = tuple((name, getattr(noise, name)) for name in (
+        'position_sigma', 'velocity_sigma', 'goal_sigma', 'obstacle_sigma', 'model', 'dropout',
+        'delay_steps'))
+    for i in range(scenario.n_drones):
+        ns = f'/drone{i}'
+        common = (*rates, ('use_sim_time', True))
+        specs += [
+            NodeSpec('swarm_sim', 'noise_relay', 'noise_relay', ns,
+                     (*common, ('publish_hz', scenario.ctrl_hz), ('seed', seed), *noise_params)),
+            NodeSpec(kind.package, kind.executable, 'controller', ns,
+                     (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, model),
+                      ('filter_sigma', float(filter_sigma)),
+                      ('safety_distance', SafetyParams().distance if shield else 0.0))),
+            NodeSpec('swarm_sim', 'pid_node', 'pid', ns,
+                     (*common, ('ctrl_hz', scenario.ctrl_hz))),
+        ]
+    return specs
+
+
+def executable_path(package, executable):
+    """Return the installed path of ``package``'s ``executable`` (as ``ros2 run`` finds it)."""
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise FileNotFoundError(f"package '{package}' not found: build the workspace and "
+                                'source install/setup.bash') from None
+    path = Path(prefix) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"no executable '{executable}' in package '{package}'")
+    return str(path)
+
+
+def node_class(package, executable):
+    """Return the node class registered as ``PACKAGE.EXECUTABLE`` in ``swarm_stack.nodes``."""
+    name = f'{package}.{executable}'
+    for ep in entry_points(group='swarm_stack.nodes'):
+        if ep.name == name:
+            return ep.load()
+    raise LookupError(f'no composable node {name!r}: is package {package!r} installed?')
+
+
+def policy_factory(controller):
+    """Return the ROS-free policy factory ``factory(model) -> policy`` of ``controller``."""
+    for ep in entry_points(group='swarm_stack.policies'):
+        if ep.name == controller:
+            return ep.load()
+    raise LookupError(f'no policy {controller!r}: is its package installed?')
+
+
+def parse_prefix(text):
+    """Parse ``GLOB=COMMAND`` (see :class:`ProcessGraph`) into (glob, argv); raise ValueError."""
+    glob, sep, command = text.partition('=')
+    argv = shlex.split(command)
+    if not sep or not glob or not argv:
+        raise ValueError(f'--prefix {text!r}: give GLOB=COMMAND, e.g. '
+                         "'/drone0/*=ip netns exec host1'")
+    return glob, argv
+
+
+class ProcessGraph:
+    """Every node in a process of its own; stdout/stderr of each go to ``log_dir``.
+
+    ``prefixes`` is a list of (glob, argv): a node whose label matches the glob (fnmatch, e.g.
+    ``/drone[01]/*``) is started as ``argv + its command``, like ``ros2 run --prefix``; the
+    first match wins. It puts nodes in other network namespaces (``ip netns exec host1``),
+    under a profiler (``py-spy record -o p.svg --``), or on a CPU (``taskset -c 1``).
+    """
+
+    def __init__(self, specs, log_dir, prefixes=()):
+        self.specs = list(specs)
+        self.log_dir = Path(log_dir)
+        self.prefixes = list(prefixes)
+        self.processes = {}
+        self.reported = set()
+        self.restarts = {}   # spec -> how often it was restarted
+        self._commands = {}
+
+    def _log_path(self, spec):
+        return self.log_dir / f'{spec.label.strip("/").replace("/", "_")}.log'
+
+    def command(self, spec):
+        """Return the argv that starts ``spec``'s node (prefix included)."""
+        argv = [executable_path(spec.package, spec.executable), *spec.ros_args()]
+        for glob, prefix in self.prefixes:
+            if fnmatch.fnmatchcase(spec.label, glob):
+                return [*prefix, *argv]
+        return argv
+
+    def _spawn(self, spec, mode):
+        env = dict(os.environ, PYTHONUNBUFFERED='1')
+        with open(self._log_path(spec), mode) as log:
+            self.processes[spec] = subprocess.Popen(
+                self._commands[spec], stdin=subprocess.DEVNULL, stdout=log,
+                stderr=subprocess.STDOUT, env=env, start_new_session=True)
+
+    def start(self, heard_simulator=None, timeout_s=30.0):
+        """Start every node; raises FileNotFoundError before starting any if one is missing.
+
+        With ``heard_simulator`` (a callable that spins the caller's node for a moment and says
+        whether the simulator's data reached it), the simulator starts first and the other
+        nodes once the caller hears it: the lockstep flight waits for the drones, not for the
+        caller, and a reader whose side of DDS discovery comes late gets the states it missed
+        seconds late (the caller's view of sim time with them). Raises TimeoutError when the
+        simulator is not heard within ``timeout_s``; returns early, starting nothing else, if
+        the simulator exits first (the caller sees it in :meth:`deaths`).
+        """
+        self._commands = {spec: self.command(spec) for spec in self.specs}
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        first = [s for s in self.specs if s.is_simulator] if heard_simulator else []
+        for spec in first:
+            self._spawn(spec, 'w')
+        deadline = time.monotonic() + timeout_s
+        while first and not heard_simulator():
+            if any(self.processes[spec].poll() is not None for spec in first):
+                return
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'the simulator was not heard within {timeout_s:g} s')
+        for spec in self.specs:
+            if spec not in first:
+                self._spawn(spec, 'w')
+
+    def restart(self, spec):
+        """Start the node of ``spec`` again (it died); its log goes on in the same file."""
+        self.restarts[spec] = self.restarts.get(spec, 0) + 1
+        self.reported.discard(spec)
+        self._spawn(spec, 'a')
+
+    def deaths(self):
+        """Return the specs of nodes that exited since the last call, with their exit codes."""
+        dead = []
+        for spec, process in self.processes.items():
+            code = process.poll()
+            if code is not None and spec not in self.reported:
+                self.reported.add(spec)
+                dead.append((spec, code))
+        return dead
+
+    def kill(self, label, sig=signal.SIGKILL):
+        """Send ``sig`` to the node called ``label`` (for fault-injection tests)."""
+        for spec, process in self.processes.items():
+            if spec.label == label and process.poll() is None:
+                os.killpg(process.pid, sig)
+                return True
+        return False
+
+    def stop(self, timeout_s=5.0):
+        """Stop every node: SIGINT, then SIGTERM, then SIGKILL; never leaves orphans."""
+        alive = [p for p in self.processes.values() if p.poll() is None]
+        for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0),
+                          (signal.SIGKILL, 2.0)):
+            for process in alive:
+                try:
+                    os.killpg(process.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait
+            while alive and time.monotonic() < deadline:
+                alive = [p for p in alive if p.poll() is None]
+                time.sleep(0.02)
+            if not alive:
+                break
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.wait(timeout=5.0)
+
+
+class ComposedGraph:
+    """Every node composed in this process, on the caller's executor."""
+
+    def __init__(self, specs, executor, context=None):
+        self.specs = list(specs)
+        self.executor = executor
+        self.context = context
+        self.nodes = {}
+
+    def start(self):
+        """Instantiate every node and add it to the executor."""
+        from rclpy.parameter import Parameter
+
+        classes = [(spec, node_class(spec.package, spec.executable)) for spec in self.specs]
+        for spec, cls in classes:
+            overrides = [Parameter(key, value=value) for key, value in spec.params]
+            kwargs = {'namespace': spec.namespace, 'parameter_overrides': overrides}
+            if self.context is not None:
+                kwargs['context'] = self.context
+            node = cls(**kwargs)
+            self.nodes[spec] = node
+            self.executor.add_node(node)
+
+    def deaths(self):
+        """Composed nodes do not die on their own: always empty."""
+        return []
+
+    def kill(self, label):
+        """Remove the node called ``label`` from the graph (for fault-injection tests)."""
+        for spec, node in list(self.nodes.items()):
+            if spec.label == label:
+                self.executor.remove_node(node)
+                node.destroy_node()
+                del self.nodes[spec]
+                return True
+        return False
+
+    def stop(self):
+        """Destroy every node."""
+        for node in self.nodes.values():
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.nodes.clear()

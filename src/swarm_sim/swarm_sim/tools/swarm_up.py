@@ -1,0 +1,581 @@
+"""``ros2 run swarm_sim swarm_up``: bring up the whole swarm for a scenario, fly one episode.
+
+Starts the simulator, the metrics node and, per drone, a noise relay, a controller and a PID,
+either one process per node (as on real drones) or composed in this process (``--compose``);
+shows live progress; ends at the episode's end, on Ctrl-C, or when the simulator dies; always
+stops every process it started; and writes the run folder (summary.json, states.npz,
+trajectory.png, and with ``--record`` an MCAP of every topic). ``--transport inproc`` flies the
+same episode with the same cores and no ROS.
+"""
+
+import argparse
+from dataclasses import asdict
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+
+import numpy as np
+
+from swarm_sim.core.arrays import check_ids, MessageError
+from swarm_sim.core.noise import NoiseParams
+from swarm_sim.core.resources import reward_config_path, scenario_path
+from swarm_sim.core.reward import EpisodeMetrics, RewardParams
+from swarm_sim.core.scenario import load_scenario, MAX_DRONES
+from swarm_sim.core.world import world_arrays
+from swarm_sim.ros.codec import read_swarm_state, stamp_to_seconds
+from swarm_sim.ros.lifecycle import make_executor
+from swarm_sim.tools.bringup import (
+    ComposedGraph,
+    CONTROLLERS,
+    parse_prefix,
+    plan_graph,
+    policy_factory,
+    ProcessGraph,
+)
+from swarm_sim.tools.run_output import prepare_output_dir, write_run_folder
+
+
+#: After the simulator's death, the other nodes are stopped once each reported the silence on
+#: /diagnostics (WARN: a node notices 0.75 s of silence, reports within its next 1 s period),
+#: or after this many wall seconds at most (a starved or dead node never reports).
+SIM_DEATH_GRACE_S = 6.0
+
+
+class UsageError(Exception):
+    """Bad command line or configuration: one line for the user, exit status 2."""
+
+
+def build_parser():
+    """Return the command-line parser of swarm_up."""
+    parser = argparse.ArgumentParser(
+        prog='ros2 run swarm_sim swarm_up',
+        description='Bring up the whole swarm graph for a scenario (simulator, metrics, and per '
+                    'drone a noise relay, a controller and a PID), fly one episode and write the '
+                    'run folder (summary.json, states.npz, trajectory.png, logs/).',
+        epilog='example: ros2 run swarm_sim swarm_up --drones 5 --controller gnn --model '
+               'gnn_noise --noise 0.2 --output results/run',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--scenario', default='deployment',
+                        help='scenario YAML: a path, or the name of an installed one')
+    parser.add_argument('--output', default='results/run', help='run folder to write')
+    parser.add_argument('--drones', type=int, default=0,
+                        help=f"number of drones (1..{MAX_DRONES}); 0 keeps the scenario's")
+    parser.add_argument('--controller', choices=sorted(CONTROLLERS), default='gnn',
+                        help='controller on every drone')
+    parser.add_argument('--model', default=None,
+                        help='GNN checkpoint (name or path; default gnn_general_fast) or '
+                             'Boids preset (default: default)')
+    parser.add_argument('--noise', type=float, default=0.0,
+                        help='Gaussian sigma on what each drone perceives of the others, the '
+                             'goal and the obstacles [m, m/s]')
+    parser.add_argument('--filter-sigma', type=float, default=0.0, metavar='SIGMA',
+                        help='Kalman-filter what each controller perceives, assuming this noise '
+                             'sigma (swarm_sim.core.perception; e.g. the --noise value); '
+                             '0: no filter')
+    parser.add_argument('--shield', action=argparse.BooleanOptionalAction, default=None,
+                        help="check every controller's command with the safety shield "
+                             '(swarm_sim.core.safety): keep a margin from the perceived drones '
+                             'and '
+                             'obstacles that grows with the uncertainty of --filter-sigma; '
+                             'default: on for the GNN (as gnn_general_fast was benchmarked), '
+                             'off for the Boids expert')
+    parser.add_argument('--dropout', type=float, default=0.0,
+                        help="probability that a relay does not refresh a drone's observation "
+                             '(it keeps the last one, as a lossy radio would)')
+    parser.add_argument('--seed', type=int, default=None, help="seed; default the scenario's")
+    parser.add_argument('--duration', type=float, default=None,
+                        help="episode length [s sim time]; default the scenario's")
+    parser.add_argument('--clock', choices=('lockstep', 'realtime'), default=None,
+                        help="clock mode; default the scenario's")
+    parser.add_argument('--transport', choices=('ros', 'inproc'), default='ros',
+                        help='ros: the ROS 2 graph; inproc: the same cores without ROS')
+    parser.add_argument('--compose', action='store_true',
+                        help='compose every node in this process instead of a process per node')
+    parser.add_argument('--record', action='store_true',
+                        help='record every topic to an MCAP file in the run folder')
+    parser.add_argument('--timeout', type=float, default=600.0,
+                        help='give up when the episode has not ended after this long [s wall]')
+    parser.add_argument('--executor', choices=('events', 'single'), default='events',
+                        help="this process's executor: rclpy's EventsExecutor or the "
+                             'SingleThreadedExecutor')
+    parser.add_argument('--respawn', type=int, default=0, metavar='K',
+                        help='restart a per-drone node (relay, controller, PID) that dies, up '
+                             "to K times each, as a launch file's respawn would; 0: never")
+    parser.add_argument('--prefix', action='append', default=[], metavar='GLOB=COMMAND',
+                        help="process per node: start the nodes whose name matches GLOB under "
+                             "COMMAND, e.g. '/drone[01]/*=ip netns exec host1' or "
+                             "'/sim=taskset -c 0'; repeatable, the first match wins")
+    parser.add_argument('--quiet', action='store_true', help='no live progress')
+    return parser
+
+
+def _check_args(args):
+    if args.drones < 0 or args.drones > MAX_DRONES:
+        raise UsageError(f'--drones {args.drones}: give a count between 1 and {MAX_DRONES} '
+                         '(0 keeps the scenario)')
+    if not math.isfinite(args.noise) or args.noise < 0:
+        raise UsageError(f'--noise {args.noise}: a sigma must be a finite number >= 0')
+    if not math.isfinite(args.filter_sigma) or args.filter_sigma < 0:
+        raise UsageError(f'--filter-sigma {args.filter_sigma}: a sigma must be a finite number '
+                         '>= 0 (0: no filter)')
+    if not 0.0 <= args.dropout <= 1.0:
+        raise UsageError(f'--dropout {args.dropout}: give a probability between 0 and 1')
+    if args.respawn < 0:
+        raise UsageError(f'--respawn {args.respawn}: give a count >= 0')
+    if args.prefix and (args.compose or args.transport == 'inproc'):
+        raise UsageError('--prefix applies to one process per node: drop --compose and '
+                         '--transport inproc')
+    try:
+        args.prefixes = [parse_prefix(text) for text in args.prefix]
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f'--duration {args.duration}: give a positive number of seconds')
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: give a seed >= 0')
+    if args.record and args.transport == 'inproc':
+        raise UsageError('--record needs --transport ros (there are no topics in-process)')
+    if args.record:   # before anything starts or is written: the run folder included
+        from swarm_sim.ros.recorder import check_schemas, SchemaError
+
+        try:
+            check_schemas()
+        except SchemaError as error:
+            raise UsageError(f'--record: {error}') from None
+    try:
+        path = scenario_path(args.scenario)
+        overrides = {}
+        if args.drones:
+            overrides['n_drones'] = args.drones
+        if args.clock:
+            overrides['clock'] = args.clock
+        if args.seed is not None:
+            overrides['seed'] = args.seed
+        if args.duration:
+            overrides['duration_s'] = args.duration
+        scenario = load_scenario(path, overrides)
+    except (FileNotFoundError, ValueError) as error:
+        raise UsageError(str(error)) from None
+    kind = CONTROLLERS[args.controller]
+    model = args.model or kind.default_model
+    try:
+        policy = policy_factory(args.controller)(model)
+    except Exception as error:  # noqa: BLE001 - each policy has its own error types
+        raise UsageError(f'--model {model}: {error}') from None
+    try:
+        prepare_output_dir(args.output)
+    except OSError as error:
+        raise UsageError(str(error)) from None
+    return path, scenario, model, policy
+
+
+def _summary_base(args, scenario, model, transport):
+    return {
+        'n_drones': scenario.n_drones, 'controller': args.controller, 'model': model,
+        'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
+        'composed': bool(args.compose) if transport == 'ros' else None,
+        'noise': asdict(_noise(args)), 'filter_sigma': args.filter_sigma,
+        'shield': bool(args.shield),
+        'scenario': scenario.name,
+    }
+
+
+def _flight_rate(supervisor, ended, pid_hz):
+    """Sim seconds per wall second from step 1 on.
+
+    Step 0 waits for every drone to answer it (DDS discovery: 0.1-3 s), in both clock modes;
+    that wait says nothing about how fast the graph flies, so it is ``start_wait_s`` instead.
+    """
+    if supervisor.flight_wall is None or supervisor.last_step < 2:
+        return 0.0
+    flown = (supervisor.last_step - 1) / pid_hz
+    return flown / max(ended - supervisor.flight_wall, 1e-9)
+
+
+def _noise(args):
+    return NoiseParams.uniform_sigma(args.noise, dropout=args.dropout)
+
+
+def run_inproc(args, scenario, model, policy, reward):
+    """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
+    from swarm_sim.core.episode import run_episode
+    from swarm_sim.core.safety import SafetyParams
+
+    result = run_episode(scenario, policy, _noise(args), reward=reward,
+                         filter_sigma=args.filter_sigma,
+                         safety=SafetyParams() if args.shield else None)
+    sim_time = float(result.t[-1])
+    summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
+               'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
+               'real_time_factor': sim_time / max(result.wall_time_s, 1e-9),
+               'start_wait_s': 0.0, 'late_inputs': 0,
+               'late_inputs_per_drone': [0] * scenario.n_drones,
+               'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
+               'diagnostics': {},
+               'missing_states': 0, 'completed': True}
+    return summary, result.t, result.position, result.velocity
+
+
+class Supervisor:
+    """The bring-up's own node: records every state, counts events, knows when it is over."""
+
+    def __init__(self, node, scenario, reward):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rosgraph_msgs.msg import Clock
+
+        from swarm_msgs.msg import SwarmEvent, SwarmState, World
+        from swarm_sim.ros import qos
+
+        self.node = node
+        self.scenario = scenario
+        world = world_arrays(scenario)
+        self.world = world
+        self.metrics = EpisodeMetrics(reward, range(scenario.n_drones), world.goal,
+                                      scenario.goal_tolerance, world.obstacle_centres,
+                                      world.obstacle_radii)
+        self.score_every = max(1, round(scenario.pid_hz / reward.reward_hz))
+        self.max_step = round(scenario.duration_s * scenario.pid_hz)
+        n = scenario.n_drones
+        self.position = np.full((self.max_step + 1, n, 3), np.nan)
+        self.velocity = np.full((self.max_step + 1, n, 3), np.nan)
+        self.last_step = -1
+        self.clock_s = 0.0   # the simulator's newest /clock [s]
+        self.taken = 0       # messages taken so far, of every topic (see _drain)
+        self.heard_simulator = False   # its latched /swarm/world arrived
+        self.late_inputs = 0
+        self.late_per_drone = [0] * scenario.n_drones
+        self.rejected = 0   # states and events that did not decode or name unknown drones
+        self.ended = False
+        self.first_state_wall = None    # wall time [s, monotonic] of step 0's state
+        self.flight_wall = None         # ... of step 1's: step 0 is the start handshake
+        self.events = SwarmEvent
+        node.create_subscription(SwarmState, '/swarm/states', self._on_states,
+                                 qos.recording_qos(scenario.clock), raw=True)   # NumPy decoding
+        node.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
+        # Every node's counters (rejected messages, late answers, ...), latest per node.
+        self.diagnostics = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                 qos.EVENTS)
+        node.create_subscription(Clock, '/clock', self._on_clock, qos.CLOCK)
+        node.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED_READER)
+
+    def _on_world(self, msg):
+        self.taken += 1
+        self.heard_simulator = True
+
+    def _on_clock(self, msg):
+        self.taken += 1
+        self.clock_s = stamp_to_seconds(msg.clock)
+
+    @property
+    def sim_time_s(self):
+        """The simulator's sim time now, as far as this node knows [s].
+
+        The newest /clock: the recorded states can lag it by hundreds of steps, for this reader
+        is no part of the lockstep handshake.
+        """
+        return max(self.clock_s, self.last_step / self.scenario.pid_hz)
+
+    def _on_diagnostics(self, msg):
+        self.taken += 1
+        for status in msg.status:
+            values = {}
+            for kv in status.values:
+                try:
+                    values[kv.key] = int(kv.value)
+                except ValueError:
+                    values[kv.key] = kv.value
+            self.diagnostics[status.name] = {'level': ord(status.level),   # byte field
+                                             'message': status.message, **values}
+
+    def _on_states(self, data):
+        self.taken += 1
+        try:
+            state = read_swarm_state(data)
+            if state.step <= self.last_step or state.step > self.max_step:
+                return
+            check_ids(state, self.scenario.n_drones)
+        except MessageError:
+            self.rejected += 1
+            return
+        if self.first_state_wall is None:
+            self.first_state_wall = time.monotonic()
+        if self.flight_wall is None and state.step >= 1:
+            self.flight_wall = time.monotonic()
+        order = np.argsort(state.ids)
+        k = state.step
+        self.position[k] = state.position[order]
+        self.velocity[k] = state.velocity[order]
+        self.last_step = k
+        self.metrics.add_state(state.time, state.position[order],
+                               score=k % self.score_every == 0)
+
+    def _on_event(self, msg):
+        self.taken += 1
+        kinds = self.events
+        if msg.kind in (kinds.COLLISION_DRONE_DRONE, kinds.COLLISION_DRONE_OBSTACLE,
+                        kinds.COLLISION_GROUND):
+            other = msg.other_id if msg.kind == kinds.COLLISION_DRONE_DRONE else None
+            if not self.metrics.add_collision(stamp_to_seconds(msg.header.stamp), msg.drone_id,
+                                              other):
+                self.rejected += 1   # names drones the episode does not have
+        elif msg.kind == kinds.LATE_INPUT:
+            self.late_inputs += 1
+            if 0 <= msg.drone_id < len(self.late_per_drone):
+                self.late_per_drone[msg.drone_id] += 1
+        elif msg.kind == kinds.EPISODE_END:
+            self.ended = True
+
+    @property
+    def done(self):
+        """True once the episode ended and its last state was recorded."""
+        return self.ended and self.last_step >= self.max_step
+
+
+def _drain(executor, taken, budget_s=1.0):
+    """Run the callbacks of what already arrived (for at most ``budget_s`` of wall time).
+
+    ``taken()`` counts the messages the process took so far. A bring-up starved of CPU finds a
+    backlog when it runs again: a death is dated after it, else by the state of seconds ago
+    (CI saw a kill at 3 s of sim time dated 0.0 s).
+    """
+    deadline = time.monotonic() + budget_s
+    while time.monotonic() < deadline:
+        before = taken()
+        executor.spin_once(timeout_sec=0.0)
+        if taken() == before:
+            return
+
+
+class _Interrupted:
+    """SIGINT and SIGTERM, caught as a flag that the flight loop checks.
+
+    Never raised inside a callback; installed even where the shell ignores SIGINT (a
+    background job). True once a signal came.
+    """
+
+    def __init__(self):
+        self.signal = None
+        self._previous = {sig: signal.signal(sig, self._on_signal)
+                          for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _on_signal(self, signum, frame):
+        self.signal = signum
+
+    def __bool__(self):
+        return self.signal is not None
+
+    def restore(self):
+        """Put the handlers back that were there before."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _wait_until_silence_reported(executor, supervisor, labels, grace_s=SIM_DEATH_GRACE_S):
+    """Spin until every node of ``labels`` reports WARN on /diagnostics, or ``grace_s`` passed."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    warn = ord(DiagnosticStatus.WARN)
+    deadline = time.monotonic() + grace_s
+    while time.monotonic() < deadline and any(
+            supervisor.diagnostics.get(label, {}).get('level') != warn for label in labels):
+        executor.spin_once(timeout_sec=0.05)
+
+
+def run_ros(args, scenario_file, scenario, model, reward):
+    """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
+                       scenario.seed, args.filter_sigma, args.shield)
+    # Ctrl-C and SIGTERM end the flight as a KeyboardInterrupt in this loop, not through
+    # rclpy's handler: that shuts the context down under a spinning executor, which then
+    # raises ExternalShutdownException or, inside its wait, a bare RuntimeError.
+    rclpy.init(args=['swarm_up'], signal_handler_options=SignalHandlerOptions.NO)
+    interrupted = _Interrupted()
+    node = rclpy.create_node('swarm_up')
+    executor = make_executor(args.executor)
+    executor.add_node(node)
+    supervisor = Supervisor(node, scenario, reward)
+    recorder = None
+    if args.record:
+        from swarm_sim.ros.recorder import McapRecorder
+
+        recorder = McapRecorder(node, Path(args.output) / 'recording.mcap')
+    os.environ['SWARM_EXECUTOR'] = args.executor   # the executor of every node process too
+    if args.compose:
+        graph = ComposedGraph(specs, executor)
+    else:
+        graph = ProcessGraph(specs, Path(args.output) / 'logs', args.prefixes)
+    deaths, restarts, failure = [], [], None
+    progress = _Progress(scenario, quiet=args.quiet)
+    started = time.monotonic()
+
+    def heard_yet():   # spins the bring-up's node a moment: has the simulator been heard?
+        executor.spin_once(timeout_sec=0.05)
+        if interrupted:
+            raise KeyboardInterrupt
+        return supervisor.heard_simulator
+
+    try:
+        try:
+            graph.start() if args.compose else graph.start(heard_yet)
+        except TimeoutError as error:
+            failure = f'{error}; see its log in {Path(args.output) / "logs"}'
+        progress.log(f'{len(specs)} nodes {"composed in one process" if args.compose else "in "}'
+                     f'{"" if args.compose else f"{len(specs)} processes"}; '
+                     f'{scenario.n_drones} drones, {args.controller} ({model}), '
+                     f'{scenario.clock}, noise {args.noise:g}')
+        last_check = 0.0
+        while failure is None and not supervisor.done:
+            executor.spin_once(timeout_sec=0.05)
+            if interrupted:
+                raise KeyboardInterrupt
+            now = time.monotonic()
+            if now - last_check < 0.2:
+                continue   # keep the loop on the messages; look at the processes at 5 Hz
+            last_check = now
+            for spec, code in graph.deaths():
+                _drain(executor, lambda: supervisor.taken + (recorder.count if recorder else 0))
+                deaths.append({'node': spec.label, 'exit_code': code,
+                               'sim_time_s': supervisor.sim_time_s})
+                progress.log(f'warning: node {spec.label} died (exit code {code}) at sim time '
+                             f'{deaths[-1]["sim_time_s"]:.2f} s'
+                             + ('' if spec.drone_id is None else
+                                f'; drone {spec.drone_id} is on its failsafe, the others fly on'))
+                if spec.is_simulator:
+                    failure = f'the simulator ({spec.label}) died; see its log in ' \
+                              f'{Path(args.output) / "logs"}'
+                elif spec.drone_id is not None and \
+                        graph.restarts.get(spec, 0) < args.respawn:
+                    graph.restart(spec)
+                    restarts.append({'node': spec.label,
+                                     'sim_time_s': deaths[-1]['sim_time_s']})
+                    progress.log(f'restarted {spec.label} (restart '
+                                 f'{graph.restarts[spec]} of at most {args.respawn})',
+                                 always=True)
+            if failure:
+                # Let the nodes notice the silence themselves, as they would on drones with no
+                # supervisor; then stop them.
+                dead = {d['node'] for d in deaths}
+                _wait_until_silence_reported(
+                    executor, supervisor,
+                    [s.label for s in specs if not s.is_simulator and s.label not in dead])
+                break
+            if now - started > args.timeout:
+                failure = f'the episode did not end within --timeout {args.timeout:g} s'
+                break
+            progress.update(supervisor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        failure = ('interrupted (SIGTERM)' if interrupted.signal == signal.SIGTERM else
+                   'interrupted (Ctrl-C)')
+    finally:
+        ended = time.monotonic()
+        progress.close()
+        graph.stop()
+        if recorder is not None:
+            recorder.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        interrupted.restore()
+    k = supervisor.last_step
+    wall = ended - (supervisor.first_state_wall or started)
+    sim_time = max(k, 0) / scenario.pid_hz
+    summary = {**_summary_base(args, scenario, model, 'ros'), **supervisor.metrics.summary(),
+               'sim_time_s': sim_time, 'wall_time_s': wall,
+               'real_time_factor': _flight_rate(supervisor, ended, scenario.pid_hz),
+               'start_wait_s': (supervisor.flight_wall - supervisor.first_state_wall
+                                if supervisor.flight_wall else None),
+               'late_inputs': supervisor.late_inputs,
+               'late_inputs_per_drone': supervisor.late_per_drone, 'node_deaths': deaths,
+               'node_restarts': restarts, 'rejected_messages': supervisor.rejected,
+               'diagnostics': dict(sorted(supervisor.diagnostics.items())),
+               'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
+                                     .sum()),
+               'completed': failure is None}
+    t = np.arange(k + 1) / scenario.pid_hz
+    return summary, t, supervisor.position[:k + 1], supervisor.velocity[:k + 1], failure
+
+
+class _Progress:
+    """Live progress on stderr: sim time, real-time factor, drones at goal, collisions."""
+
+    def __init__(self, scenario, quiet=False):
+        self.quiet = quiet
+        self.scenario = scenario
+        self.bar = None
+        self.last = 0.0
+        if not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=round(scenario.duration_s, 3), unit='s sim', file=sys.stderr,
+                            bar_format='{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}'
+                                       '{postfix}]', mininterval=0.5)
+
+    def log(self, text, always=False):
+        if self.bar is not None:
+            self.bar.write(text, file=sys.stderr)
+        elif not self.quiet or always or text.startswith('warning'):
+            print(text, file=sys.stderr)
+
+    def update(self, supervisor):
+        now = time.monotonic()
+        if self.bar is None or now - self.last < 0.5 or supervisor.first_state_wall is None:
+            return
+        self.last = now
+        sim_time = max(supervisor.last_step, 0) / self.scenario.pid_hz
+        m = supervisor.metrics
+        self.bar.n = round(sim_time, 3)
+        self.bar.set_postfix_str(f'{_flight_rate(supervisor, now, self.scenario.pid_hz):.1f}x '
+                                 'real time, at goal '
+                                 f'{m.drones_at_goal()}/{len(m.ids)}, collisions '
+                                 f'{m.collisions}', refresh=True)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def main(argv=None):
+    """Entry point of ``ros2 run swarm_sim swarm_up``; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    if args.shield is None:   # the GNN flies shielded, as gnn_general_fast was benchmarked
+        args.shield = args.controller == 'gnn'
+    try:
+        scenario_file, scenario, model, policy = _check_args(args)
+        reward = RewardParams.from_yaml(reward_config_path())
+    except (UsageError, ValueError, OSError) as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+    if args.transport == 'inproc':
+        summary, t, position, velocity = run_inproc(args, scenario, model, policy, reward)
+        failure = None
+    else:
+        del policy  # each controller node loads its own
+        summary, t, position, velocity, failure = run_ros(args, scenario_file, scenario, model,
+                                                          reward)
+    title = (f'{scenario.name}: {scenario.n_drones} drones, {args.controller} ({model}), '
+             f'noise {args.noise:g}, {summary["transport"]}')
+    files = write_run_folder(args.output, summary, t, position, velocity,
+                             world_arrays(scenario), title=title)
+    distances = summary['final_goal_distance_m']
+    print(json.dumps({k: summary[k] for k in (
+        'drones_at_goal', 'collisions', 'episode_reward', 'real_time_factor', 'late_inputs')}))
+    print(f'{summary["drones_at_goal"]}/{scenario.n_drones} drones at the goal '
+          f'(max distance {max(distances):.2f} m), {summary["collisions"]} collisions, reward '
+          f'{summary["episode_reward"]:.1f}, {summary["real_time_factor"]:.1f}x real time; '
+          f'run folder {files["summary"].parent} (plot: {files["plot"]})')
+    if failure:
+        print(f'error: {failure}; the run folder holds what was recorded', file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

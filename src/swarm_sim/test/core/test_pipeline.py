@@ -1,0 +1,117 @@
+"""The one per-drone pipeline: filter, policy, shield, clip, in that order, for every caller."""
+
+import numpy as np
+import pytest
+
+from swarm_sim.core.guards import clip_speed
+from swarm_sim.core.perception import ObservationFilter
+from swarm_sim.core.pipeline import DronePipeline, policy_inputs, takes_uncertainty
+from swarm_sim.core.safety import SafetyParams, shield
+
+
+class TowardGoal:
+    """Flies at 3 m/s towards the perceived goal; records what it was handed."""
+
+    def __init__(self):
+        self.calls, self.truths = [], []
+
+    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                others_std=None):
+        self.calls.append({'others': others, 'goal': goal, 'others_std': others_std})
+        direction = goal - own[:, :2]
+        return 3.0 * direction / np.linalg.norm(direction, axis=1, keepdims=True)
+
+    def see_truth(self, **inputs):
+        self.truths.append(inputs)
+
+
+class OldSignature:
+    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):
+        return np.ones((len(own), 2))
+
+
+IDS = np.arange(3)
+OWN = np.array([0.0, 0.0, 0.5, 0.0])
+GOAL = np.array([4.0, 0.0, 1.0])
+OBSTACLES, RADII = np.array([[2.0, 2.0, 1.0]]), np.array([0.3])
+
+
+def swarm(rng):
+    position = np.array([[0.0, 0.0, 1.0], [0.45, 0.05, 1.0], [-1.0, 1.0, 1.0]])
+    velocity = np.zeros((3, 3))
+    return position + rng.normal(0, 0.2, (3, 3)), velocity + rng.normal(0, 0.2, (3, 3))
+
+
+def test_a_step_is_the_filter_then_the_policy_then_the_shield_then_the_clip():
+    rng = np.random.default_rng(4)
+    policy = TowardGoal()
+    safety = SafetyParams(distance=0.25)
+    pipe = DronePipeline(0, policy, filter_sigma=0.2, safety=safety, max_speed=1.5)
+    by_hand = ObservationFilter(0.2)
+    for tick in range(4):
+        position, velocity = swarm(rng)
+        t = tick * 0.2
+        got = pipe.step(t, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
+        seen = by_hand(t, IDS, position, velocity, GOAL, OBSTACLES)
+        pstd, vstd = by_hand.position_std(), by_hand.velocity_std()
+        v = policy.command(**policy_inputs(0, OWN, IDS, *seen, RADII, pstd[0], vstd))[0]
+        v = shield(v, 0, OWN, IDS, seen[0], seen[3], RADII, pstd, safety,
+                   others_velocity=seen[1], velocity_std=vstd, goal=seen[2])
+        np.testing.assert_array_equal(got, clip_speed(v, 1.5))
+        # The neighbour about 0.45 m ahead: the shield changes the command (not only clips it).
+        unshielded = clip_speed(policy.command(**policy_inputs(0, OWN, IDS, *seen, RADII))[0],
+                                1.5)
+        assert not np.allclose(got, unshielded)
+
+
+def test_perceive_then_guard_is_a_step():
+    rng = np.random.default_rng(5)
+    position, velocity = swarm(rng)
+    a = DronePipeline(0, TowardGoal(), 0.2, SafetyParams(distance=0.25))
+    b = DronePipeline(0, TowardGoal(), 0.2, SafetyParams(distance=0.25))
+    inputs = a.perceive(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
+    batched = a.guard(a.policy.command(**inputs)[0])
+    np.testing.assert_array_equal(
+        batched, b.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII))
+
+
+def test_the_uncertainty_goes_only_to_a_policy_that_takes_it():
+    rng = np.random.default_rng(6)
+    position, velocity = swarm(rng)
+    assert takes_uncertainty(TowardGoal()) and not takes_uncertainty(OldSignature())
+    policy = TowardGoal()
+    DronePipeline(0, policy, 0.5).step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
+    assert policy.calls[0]['others_std'].shape == (1, 2, 2)
+    assert np.all(policy.calls[0]['others_std'][..., 0] > 0)
+    old = DronePipeline(0, OldSignature(), 0.5, max_speed=0.0)
+    np.testing.assert_array_equal(
+        old.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII), [1.0, 1.0])
+
+
+def test_a_labelling_policy_sees_the_truth_and_the_command_does_not_depend_on_it():
+    rng = np.random.default_rng(7)
+    noisy_p, noisy_v = swarm(rng)
+    true_p, true_v = swarm(np.random.default_rng(8))
+    policy = TowardGoal()
+    pipe = DronePipeline(0, policy, 0.3)
+    with_truth = pipe.step(0.0, OWN, IDS, noisy_p, noisy_v, GOAL, OBSTACLES, RADII,
+                           truth=(true_p, true_v, GOAL, OBSTACLES))
+    without = DronePipeline(0, TowardGoal(), 0.3).step(0.0, OWN, IDS, noisy_p, noisy_v, GOAL,
+                                                       OBSTACLES, RADII)
+    np.testing.assert_array_equal(with_truth, without)
+    (truth,) = policy.truths
+    np.testing.assert_array_equal(truth['others'][0, :, :2], true_p[1:, :2])
+    assert np.all(truth['others_std'] == 0)
+
+
+def test_guard_before_any_observation_is_an_error_and_reset_forgets_the_tracks():
+    pipe = DronePipeline(0, TowardGoal(), 0.3)
+    with pytest.raises(RuntimeError, match='before perceive'):
+        pipe.guard([1.0, 0.0])
+    rng = np.random.default_rng(9)
+    position, velocity = swarm(rng)
+    first = pipe.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
+    pipe.step(0.2, OWN, IDS, *swarm(rng), GOAL, OBSTACLES, RADII)
+    pipe.reset()
+    np.testing.assert_array_equal(
+        pipe.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII), first)

@@ -1,0 +1,223 @@
+"""The MCAP recorder of ``swarm_up --record``: schemas checked first, a complete file or none."""
+
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import rclpy
+from swarm_testing import spin_until
+
+from swarm_msgs.msg import MotorCommand
+from swarm_sim.ros import qos
+from swarm_sim.ros.recorder import GRAPH_MESSAGE_TYPES, McapRecorder
+
+
+def _swarm_up(out, *args, env=None, timeout=300):
+    command = [sys.executable, '-m', 'swarm_sim.tools.swarm_up', '--quiet', '--output', str(out),
+               *args]
+    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=env,
+                          cwd=Path(out).parent)
+
+
+def _without_ros_prefixes(environ):
+    """Return ``environ`` with every AMENT_PREFIX_PATH entry that holds rcl_interfaces dropped."""
+    entries = environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    index = Path('share', 'ament_index', 'resource_index', 'packages', 'rcl_interfaces')
+    kept = [entry for entry in entries if entry and not (Path(entry) / index).is_file()]
+    assert len(kept) < len([e for e in entries if e]), 'no ROS prefix on AMENT_PREFIX_PATH'
+    return dict(environ, AMENT_PREFIX_PATH=os.pathsep.join(kept))
+
+
+def _read_mcap(path):
+    """Return (summary, [(topic, schema name, decoded message), ...]) of a complete MCAP."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        messages = [(channel.topic, schema.name, msg)
+                    for schema, channel, _, msg in reader.iter_decoded_messages()]
+    return summary, messages
+
+
+def test_record_without_the_ros_schemas_fails_before_starting_anything(tmp_path):
+    # The venv (the ROS wheels' share/) off AMENT_PREFIX_PATH: rcl_interfaces, std_msgs, ...
+    # are not found. Seen: a traceback and a 47-byte recording.mcap no reader opens.
+    out = tmp_path / 'rec'
+    result = _swarm_up(out, '--compose', '--record', '--duration', '1', '--drones', '1',
+                       '--controller', 'boids', env=_without_ros_prefixes(os.environ),
+                       timeout=120)
+    assert result.returncode == 2, result.stderr[-3000:]
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr[-3000:]
+    assert lines[0].startswith('error: --record: '), lines
+    assert 'rcl_interfaces/msg/Log' in lines[0], lines   # the type, the missing package,
+    assert re.search(r'packages [^;]*\brcl_interfaces\b[^;]* are not on AMENT_PREFIX_PATH',
+                     lines[0]), lines
+    assert 'source scripts/setup.bash' in lines[0], lines   # and what to do about it
+    # Nothing written: not the run folder, so no recording.mcap nor a partial one either.
+    assert not out.exists(), sorted(p.name for p in out.iterdir())
+
+
+def test_recorded_flight_reads_back_completely(tmp_path):
+    out = tmp_path / 'rec'
+    result = _swarm_up(out, '--compose', '--record', '--duration', '2', '--drones', '3',
+                       '--controller', 'boids')
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert sorted(p.name for p in out.iterdir() if p.name.endswith(('.mcap', '.part'))) == \
+        ['recording.mcap']
+    summary, messages = _read_mcap(out / 'recording.mcap')
+    assert summary is not None, 'no summary section: the file was not finished'
+    assert summary.statistics.message_count == len(messages) > 0   # every message decoded
+    per_channel = {summary.channels[c].topic: n
+                   for c, n in summary.statistics.channel_message_counts.items()}
+    topics = {topic for topic, _, _ in messages}
+    assert {'/clock', '/swarm/states', '/swarm/world', '/drone0/odom', '/drone2/motor_rpm',
+            '/rosout', '/parameter_events'} <= topics, sorted(topics)
+    assert all(per_channel[t] == sum(1 for m in messages if m[0] == t) for t in topics)
+    # Every type the graph carried is one swarm_up checks before it starts (recorder.py).
+    schemas = {name for _, name, _ in messages}
+    assert schemas <= {t.replace('/msg/', '/') for t in GRAPH_MESSAGE_TYPES}, schemas
+
+    # /swarm/states against states.npz: the recorder subscribes once it discovers the topic,
+    # so it may miss the first steps (composed, step 0 is often answered before its scan);
+    # from then on it has every step (reliable, depth 1000) up to the last one, each equal to
+    # the state swarm_up recorded, and re-publications of a step (a lockstep resend, the
+    # heartbeat after the end) are whole copies of it.
+    states = np.load(out / 'states.npz')
+    n_states = len(states['t'])
+    assert n_states == 2 * 40 + 1   # 2 s at 40 Hz, steps 0..80
+    recorded = {}
+    for topic, _, msg in messages:
+        if topic == '/swarm/states':
+            position = np.array(msg.positions).reshape(-1, 3)
+            assert list(msg.ids) == [0, 1, 2]
+            if msg.step in recorded:
+                np.testing.assert_array_equal(recorded[msg.step], position)
+            recorded[msg.step] = position
+    steps = sorted(recorded)
+    assert steps == list(range(steps[0], n_states)), steps
+    assert len(steps) >= n_states // 2, steps
+    for k in steps:
+        np.testing.assert_array_equal(recorded[k], states['position'][k])
+
+
+def _motor_publisher(ros_context, executor):
+    probe = rclpy.create_node('recorder_probe', context=ros_context)
+    executor.add_node(probe)
+    return probe, probe.create_publisher(MotorCommand, '/test/motor_rpm', qos.COMMAND)
+
+
+def test_recording_gets_its_name_only_once_finished(ros_context, executor, tmp_path):
+    node = rclpy.create_node('recorder', context=ros_context)
+    executor.add_node(node)
+    probe, publisher = _motor_publisher(ros_context, executor)
+    path = tmp_path / 'recording.mcap'
+    path.write_bytes(b'an earlier run')
+    recorder = McapRecorder(node, path, scan_period_s=0.1)
+    assert not path.exists()   # the earlier run's is gone; this one's is not finished yet
+    assert recorder.partial_path == tmp_path / '.recording.mcap.part'
+    assert recorder.partial_path.exists()
+
+    def published():
+        publisher.publish(MotorCommand(step=1, drone_id=0))
+        return recorder.count >= 3
+
+    assert spin_until(executor, published, timeout_s=30.0)
+    assert not path.exists()
+    assert recorder.close() is True
+    assert path.exists() and not recorder.partial_path.exists()
+    summary, messages = _read_mcap(path)
+    assert summary.statistics.message_count == len(messages) >= 3
+    assert any(topic == '/test/motor_rpm' and msg.drone_id == 0 for topic, _, msg in messages)
+    recorder.close()   # again: nothing changes
+    assert path.exists()
+
+
+def test_recording_after_an_error_elsewhere_is_finished_and_kept(ros_context, tmp_path):
+    # Ctrl-C reaches swarm_up as rclpy's ExternalShutdownException: what was recorded stays.
+    node = rclpy.create_node('recorder', context=ros_context)
+    path = tmp_path / 'recording.mcap'
+    with pytest.raises(RuntimeError), McapRecorder(node, path):
+        raise RuntimeError('the flight failed')
+    summary, _ = _read_mcap(path)
+    assert summary is not None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['recording.mcap']
+
+
+def test_recorder_that_failed_to_write_leaves_no_recording(ros_context, executor, tmp_path):
+    node = rclpy.create_node('recorder', context=ros_context)
+    executor.add_node(node)
+    probe, publisher = _motor_publisher(ros_context, executor)
+    path = tmp_path / 'recording.mcap'
+    recorder = McapRecorder(node, path, scan_period_s=0.1)
+
+    def disk_full(**kwargs):
+        raise OSError(28, 'No space left on device')
+
+    recorder._writer.add_message = disk_full
+
+    def published():
+        publisher.publish(MotorCommand(step=1, drone_id=0))
+        return False
+
+    with pytest.raises(OSError, match='No space'):
+        spin_until(executor, published, timeout_s=30.0)
+    kept = recorder.close()
+    assert list(tmp_path.iterdir()) == []   # neither recording.mcap nor the partial file
+    assert kept is False
+
+
+def test_aborted_recording_leaves_nothing(ros_context, tmp_path):
+    node = rclpy.create_node('recorder', context=ros_context)
+    recorder = McapRecorder(node, tmp_path / 'recording.mcap')
+    recorder.abort()
+    assert list(tmp_path.iterdir()) == []
+    assert recorder.close() is False
+
+
+def test_type_without_schema_at_run_time_is_logged_once_and_skipped(ros_context, executor,
+                                                                    tmp_path, monkeypatch):
+    # rcl_interfaces (every node's /rosout and /parameter_events) missing from the ament index
+    # only: PackageNotFoundError is a KeyError, which the scan once let through and crashed on.
+    from ament_index_python import packages
+
+    real = packages.get_package_share_directory
+
+    def share(package, *args, **kwargs):
+        if package == 'rcl_interfaces':
+            raise packages.PackageNotFoundError(f"package '{package}' not found")
+        return real(package, *args, **kwargs)
+
+    monkeypatch.setattr(packages, 'get_package_share_directory', share)
+    node = rclpy.create_node('recorder', context=ros_context)
+    executor.add_node(node)
+    warnings = []
+
+    class Logger:
+        def warning(self, text):
+            warnings.append(text)
+
+    monkeypatch.setattr(node, 'get_logger', Logger)
+    probe, publisher = _motor_publisher(ros_context, executor)
+    path = tmp_path / 'recording.mcap'
+    recorder = McapRecorder(node, path, scan_period_s=0.05)
+
+    def published():
+        publisher.publish(MotorCommand(step=1, drone_id=0))
+        return recorder.count >= 3 and '/rosout' in recorder.skipped
+
+    assert spin_until(executor, published, timeout_s=30.0)
+    spin_until(executor, lambda: False, timeout_s=0.5)   # ten more scans
+    assert recorder.close() is True
+    assert set(recorder.unrecordable) == {'rcl_interfaces/msg/Log',
+                                          'rcl_interfaces/msg/ParameterEvent'}
+    assert len(warnings) == 2, warnings   # once per type, not once per scan
+    assert all('rcl_interfaces' in text for text in warnings)
+    _, messages = _read_mcap(path)
+    assert {topic for topic, _, _ in messages} == {'/test/motor_rpm'}
