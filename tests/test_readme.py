@@ -187,6 +187,15 @@ def test_the_readme_has_its_setup_line_and_blocks():
     assert kinds <= {'commands', 'one script', 'nodes that fly together', 'nodes'}, kinds
 
 
+def test_the_readme_is_a_newcomers_page_whose_links_resolve():
+    text = (ROOT / 'README.md').read_text()
+    assert len(text.splitlines()) <= 200, 'the README is at most 200 lines: move detail to docs/'
+    links = re.findall(r'\]\(([^)#:]+)\)', text)
+    assert links, 'no relative link found'
+    missing = [link for link in links if not (ROOT / link).exists()]
+    assert not missing, missing
+
+
 @pytest.mark.parametrize('kind, commands', CASES)
 def test_readme_block_runs_as_written(kind, commands, tmp_path):
     commands = [c for c in commands if c != SETUP_LINE]
