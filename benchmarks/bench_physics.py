@@ -28,9 +28,6 @@ from swarm_sim.core.pid import VelocityPid  # noqa: E402
 from swarm_sim.core.scenario import default_start_positions, Obstacle, PhysicsOptions  # noqa: E402
 
 
-# gym-pybullet-drones (CtrlAviary + one DSLPIDControl per drone, 40 Hz control, headless),
-# measured on this project's 2-core machine (from the issue).
-GYM_REFERENCE = {1: 15700, 10: 19800, 50: 20200}
 PHYSICS_HZ, PID_HZ, ALTITUDE = 240, 40, 0.5
 SUBSTEPS = PHYSICS_HZ // PID_HZ
 
@@ -86,7 +83,7 @@ def main(argv=None):
     print(f'physics {PHYSICS_HZ} Hz, PID {PID_HZ} Hz, {args.runs} runs x {args.seconds} s sim '
           f'time, effects {"on" if args.effects else "off"}')
     print(f'{"N":>4} {"median":>10} {"min":>10} {"max":>10}  {"us/step":>8} '
-          f'{"us/drone-step":>13}  {"state":>5} {"pid":>5} {"phys":>5}  gym')
+          f'{"us/drone-step":>13}  {"state":>5} {"pid":>5} {"phys":>5}')
     for n in args.sizes:
         runs = [run_once(n, args.seconds, args.effects) for _ in range(args.runs)]
         rates = [r[0] for r in runs]
@@ -98,14 +95,12 @@ def main(argv=None):
             'n_drones': n, 'drone_steps_per_s': {'median': median, 'min': min(rates),
                                                  'max': max(rates), 'runs': rates},
             'us_per_physics_step': per_step_us, 'us_per_drone_step': per_step_us / n,
-            'time_share': split, 'gym_pybullet_drones_reference': GYM_REFERENCE.get(n),
+            'time_share': split,
         }
         rows.append(row)
-        gym = GYM_REFERENCE.get(n)
         print(f'{n:>4} {median:>10,.0f} {min(rates):>10,.0f} {max(rates):>10,.0f}  '
               f'{per_step_us:>8.1f} {per_step_us / n:>13.2f}  '
-              f'{split["state"]:>5.0%} {split["pid"]:>5.0%} {split["physics"]:>5.0%}  '
-              + (f'{gym:,} ({median / gym:.1f}x)' if gym else '-'))
+              f'{split["state"]:>5.0%} {split["pid"]:>5.0%} {split["physics"]:>5.0%}')
     result = {
         'benchmark': 'swarm_sim physics + PID core, drone-steps per second',
         'physics_hz': PHYSICS_HZ, 'pid_hz': PID_HZ, 'effects': args.effects,

@@ -35,12 +35,9 @@ def markdown(results):
              f'{m["date"]}. Figures: median (min-max) of repeated runs.', '']
     physics = results.get('physics')
     if physics:
-        lines += ['| physics + PID core (no ROS) | drone-steps/s | gym-pybullet-drones here |',
-                  '|---|---|---|']
+        lines += ['| physics + PID core (no ROS) | drone-steps/s |', '|---|---|']
         for row in physics['results']:
-            gym = row.get('gym_pybullet_drones_reference')
-            lines.append(f'| N = {row["n_drones"]} | {_fmt(row["drone_steps_per_s"], "", 0)} '
-                         f'| {f"{gym:,}" if gym else "-"} |')
+            lines.append(f'| N = {row["n_drones"]} | {_fmt(row["drone_steps_per_s"], "", 0)} |')
         lines.append('')
     graph = results.get('graph')
     if graph:
@@ -58,13 +55,14 @@ def markdown(results):
     realtime = [r for r in graph or [] if r['case'] == 'realtime']
     if realtime:
         lines += ['| real time, whole graph (gnn), composed | N | odom->rpm median [ms] | '
-                  'p99 [ms] | tick rate [Hz] | missed PID periods | late inputs |',
+                  'p99 [ms] | tick rate [Hz] | missed PID periods per run | late inputs per run |',
                   '|---|---|---|---|---|---|---|']
         for row in realtime:
             lines.append(f'| | {row["drones"]} | {_fmt(row["latency_ms_median"], "", 2)} | '
                          f'{_fmt(row["latency_ms_p99"], "", 1)} | '
-                         f'{row["tick_hz"]["median"]:.1f} | {row["missed_periods"]["max"]} | '
-                         f'{row["late_inputs"]["max"]} |')
+                         f'{row["tick_hz"]["median"]:.1f} | '
+                         f'{_fmt(row["missed_periods"], "", 0)} | '
+                         f'{_fmt(row["late_inputs"], "", 0)} |')
         lines.append('')
     gnn = results.get('gnn')
     if gnn:
@@ -113,10 +111,16 @@ def markdown(results):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument('folder', type=Path)
+    parser.add_argument('folder', type=Path, nargs='?',
+                        help="the run's JSON files; without it, --json is read back and only the "
+                             'markdown is written again (after a change of this report)')
     parser.add_argument('--json', type=Path, required=True)
     parser.add_argument('--markdown', type=Path, required=True)
     args = parser.parse_args(argv)
+    if args.folder is None:
+        results = json.loads(args.json.read_text())
+        args.markdown.write_text(markdown(results) + '\n')
+        return 0
     date = subprocess.run(['date', '-u', '+%Y-%m-%d'], capture_output=True, text=True).stdout
     results = {
         'machine': {'cpu': _cpu_model(), 'cpus': os.cpu_count(),

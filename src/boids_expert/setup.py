@@ -30,6 +30,10 @@ setup(
             'boids_controller = boids_expert.controller_node:main',
         ],
         # Node classes, for composing several in one process (swarm_sim.tools.bringup).
+        # The controller kind, for swarm_up --controller boids (swarm_sim.tools.plugins).
+        'swarm_stack.controllers': [
+            'boids = boids_expert:CONTROLLER',
+        ],
         'swarm_stack.nodes': [
             'boids_expert.boids_controller = boids_expert.controller_node:BoidsControllerNode',
         ],

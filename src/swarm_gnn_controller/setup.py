@@ -33,6 +33,10 @@ setup(
             'gnn_controller = swarm_gnn_controller.controller_node:main',
         ],
         # Node classes, for composing several in one process (swarm_sim.tools.bringup).
+        # The controller kind, for swarm_up --controller gnn (swarm_sim.tools.plugins).
+        'swarm_stack.controllers': [
+            'gnn = swarm_gnn_controller:CONTROLLER',
+        ],
         'swarm_stack.nodes': [
             'swarm_gnn_controller.gnn_controller = '
             'swarm_gnn_controller.controller_node:GnnControllerNode',

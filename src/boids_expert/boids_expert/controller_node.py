@@ -6,6 +6,7 @@ Same topics and shared parameters as the GNN controller (see
     ros2 run boids_expert boids_controller --ros-args -r __ns:=/drone0 -p preset:=default
 """
 
+from boids_expert import CONTROLLER
 from boids_expert.config import PRESETS
 from boids_expert.policy import make_policy
 from swarm_sim.ros.lifecycle import run_node
@@ -18,7 +19,7 @@ class BoidsControllerNode(ControllerNode):
 
     PARAMS = [
         *COMMON_PARAMS,
-        Param('preset', 'default',
+        Param('preset', CONTROLLER['default_model'],
               f'Boids parameters: a preset ({", ".join(PRESETS)}) or a generator YAML path'),
     ]
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from boids_expert import dataset, plot
+from boids_expert import config, dataset, plot
 from boids_expert import generate as gen
 
 
@@ -222,7 +222,7 @@ def test_module_runs_as_a_program(tmp_path):
 
 
 def test_config_found_from_source_tree():
-    assert gen.config_dir().joinpath('boids_default.yaml').is_file()
+    assert config.config_dir().joinpath('boids_default.yaml').is_file()
     assert gen.load_config() == gen.load_config(gen.preset_path('default'))
     with pytest.raises(ValueError, match='unknown preset'):
         gen.preset_path('fast')

@@ -17,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from swarm_gnn_controller import CONTROLLER
 from swarm_gnn_controller.checkpoint import CheckpointError
 from swarm_gnn_controller.policy import GnnPolicy
 from swarm_sim.core.safety import SafetyParams
@@ -41,7 +42,8 @@ class GnnControllerNode(ControllerNode):
 
     PARAMS = [
         *map(_shield_on, COMMON_PARAMS),
-        Param('model', 'gnn_general_fast', 'checkpoint: a shipped model name or a .pt file path'),
+        Param('model', CONTROLLER['default_model'],
+              'checkpoint: a shipped model name or a .pt file path'),
         Param('max_delta_v', 0.0,
               'clip of the predicted velocity change per tick [m/s]; 0 disables', 0.0, 20.0),
     ]

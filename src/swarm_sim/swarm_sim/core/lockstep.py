@@ -1,4 +1,4 @@
-"""The wait-and-timeout decisions of the simulator and PID nodes, on the caller's clock (no ROS).
+"""The wait, timeout and watchdog decisions of the nodes, on the caller's clock (no ROS).
 
 Each class here holds the state of one wait and answers "go on, wait, re-send or give up?" for a
 time ``now`` [s] that the caller passes in. The nodes pass ``time.monotonic()``; the unit tests
@@ -12,6 +12,7 @@ pass numbers, so every timeout is tested without rclpy and without sleeping.
   periods).
 - :class:`CommandWait`: a PID node's wait on a controller tick for that tick's ``cmd_vel``, and
   whether its controller is up, gone, or not discovered yet.
+- :class:`SilenceWatch`: every node's watchdog on its input from the simulator.
 """
 
 import numpy as np
@@ -231,3 +232,32 @@ class CommandWait:
             self.unresponsive = True
             return self.TIMED_OUT
         return self.WAIT
+
+
+class SilenceWatch:
+    """A watchdog on one input: silent after ``silence_s`` without it, back when it comes.
+
+    Nothing is silent before the input first came (a node waiting for the simulator to start).
+    """
+
+    def __init__(self, silence_s):
+        self.silence_s = float(silence_s)
+        self.last = None      # [s] when the input last came
+        self.silent = False
+
+    def fed(self, now):
+        """Note the input at ``now``; return True if it had been silent (it is back)."""
+        self.last = now
+        was, self.silent = self.silent, False
+        return was
+
+    def check(self, now):
+        """Return the silence so far [s] if it begins at this check, else None."""
+        if self.last is None or self.silent or now - self.last <= self.silence_s:
+            return None
+        self.silent = True
+        return now - self.last
+
+    def silent_for(self, now):
+        """Return how long the input has been silent [s] (0 while it is not)."""
+        return now - self.last if self.silent else 0.0

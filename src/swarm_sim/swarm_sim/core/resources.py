@@ -15,7 +15,7 @@ def share_dir(package):
 
         return Path(get_package_share_directory(package))
     except Exception:  # noqa: BLE001 - not installed, or no ament index at all
-        source = Path(__file__).resolve().parents[2] / package
+        source = Path(__file__).resolve().parents[3] / package   # src/<package>
         return source
 
 

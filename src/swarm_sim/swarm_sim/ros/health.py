@@ -26,6 +26,7 @@ from rclpy.clock import Clock, ClockType
 
 from swarm_sim.core.arrays import MessageError
 from swarm_sim.core.guards import StampGate
+from swarm_sim.core.lockstep import SilenceWatch
 from swarm_sim.ros import qos
 from swarm_sim.ros.codec import read_odometry
 
@@ -40,9 +41,7 @@ class Health:
         self.clock_mismatch = None    # the error, once a mismatch was found
         self.counters = Counter()
         self.watch_topic = watch_topic
-        self.silence_s = float(silence_s)
-        self.silent = False          # True while the watched input is silent
-        self._last_input = None      # monotonic time of the latest watched message
+        self.watch = SilenceWatch(silence_s)   # on the clock of time.monotonic()
         self._last_warn = {}
         self._warn_every_s = warn_every_s
         self._diagnostics_s = diagnostics_s
@@ -70,20 +69,22 @@ class Health:
         """Count an event that is not a rejection (late answers, resets, ...)."""
         self.counters[key] += n
 
+    @property
+    def silent(self):
+        """Whether the watched input is silent now."""
+        return self.watch.silent
+
     def fed(self):
         """Note that the watched input arrived."""
-        self._last_input = time.monotonic()
-        if self.silent:
-            self.silent = False
+        if self.watch.fed(time.monotonic()):
             self.node.get_logger().info(f'{self.watch_topic} is back: the simulator runs again')
 
     def _on_timer(self):
         now = time.monotonic()
-        if (self._last_input is not None and not self.silent
-                and now - self._last_input > self.silence_s):
-            self.silent = True
+        silence = self.watch.check(now)
+        if silence is not None:
             self.node.get_logger().warning(
-                f'no {self.watch_topic} for {now - self._last_input:.1f} s: the simulator '
+                f'no {self.watch_topic} for {silence:.1f} s: the simulator '
                 'stopped or is gone; holding the last command until it is back')
         if now - self._last_diagnostics >= self._diagnostics_s:
             self._last_diagnostics = now
@@ -112,7 +113,7 @@ class Health:
         status = DiagnosticStatus(name=self.node.get_fully_qualified_name(),
                                   hardware_id='swarm_stack')
         status.level = DiagnosticStatus.WARN if self.silent else DiagnosticStatus.OK
-        status.message = (f'no {self.watch_topic} for {now - self._last_input:.1f} s'
+        status.message = (f'no {self.watch_topic} for {self.watch.silent_for(now):.1f} s'
                           if self.silent else 'ok')
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         msg = DiagnosticArray(status=[status])

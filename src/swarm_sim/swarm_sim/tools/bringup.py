@@ -6,12 +6,11 @@ No launch files: :func:`plan_graph` lists the nodes of DESIGN.md's topic graph f
 - one process per node (:class:`ProcessGraph`), each started as ``ros2 run`` would: the
   executable resolved through the ament index, parameters as ``--ros-args``; or
 - composed in this process on one executor (:class:`ComposedGraph`), the node classes found
-  through the ``swarm_stack.nodes`` entry points of the packages.
+  through the ``swarm_stack.nodes`` entry points of the packages (:mod:`.plugins`).
 """
 
 from dataclasses import dataclass
 import fnmatch
-from importlib.metadata import entry_points
 import os
 from pathlib import Path
 import shlex
@@ -19,21 +18,11 @@ import signal
 import subprocess
 import time
 
-
-@dataclass(frozen=True)
-class ControllerKind:
-    """A controller implementation: its node and the parameter that selects its model."""
-
-    package: str
-    executable: str
-    model_param: str
-    default_model: str
+from swarm_sim.tools.plugins import controllers, node_class
 
 
-CONTROLLERS = {
-    'gnn': ControllerKind('swarm_gnn_controller', 'gnn_controller', 'model', 'gnn_general_fast'),
-    'boids': ControllerKind('boids_expert', 'boids_controller', 'preset', 'default'),
-}
+#: ``{name: ControllerKind}`` of the installed controller packages (:mod:`.plugins`).
+CONTROLLERS = controllers()
 
 
 @dataclass(frozen=True)
@@ -140,23 +129,6 @@ def executable_path(package, executable):
     if not os.access(path, os.X_OK):
         raise FileNotFoundError(f"no executable '{executable}' in package '{package}'")
     return str(path)
-
-
-def node_class(package, executable):
-    """Return the node class registered as ``PACKAGE.EXECUTABLE`` in ``swarm_stack.nodes``."""
-    name = f'{package}.{executable}'
-    for ep in entry_points(group='swarm_stack.nodes'):
-        if ep.name == name:
-            return ep.load()
-    raise LookupError(f'no composable node {name!r}: is package {package!r} installed?')
-
-
-def policy_factory(controller):
-    """Return the ROS-free policy factory ``factory(model) -> policy`` of ``controller``."""
-    for ep in entry_points(group='swarm_stack.policies'):
-        if ep.name == controller:
-            return ep.load()
-    raise LookupError(f'no policy {controller!r}: is its package installed?')
 
 
 def parse_prefix(text):

@@ -210,7 +210,7 @@ def _fly_inproc(controller, model, sigma, scenario):
     from swarm_sim.core.episode import run_episode
     from swarm_sim.core.noise import NoiseParams
     from swarm_sim.core.safety import SafetyParams
-    from swarm_sim.tools.bringup import policy_factory
+    from swarm_sim.tools.plugins import policy_factory
 
     kind, filtered, shielded = split_suffixes(controller)
     key = (kind, model)
@@ -698,7 +698,7 @@ def build_parser():
 
 
 def _check_controllers(controllers):
-    from swarm_sim.tools.bringup import policy_factory
+    from swarm_sim.tools.plugins import policy_factory
 
     for controller, model in controllers:
         try:

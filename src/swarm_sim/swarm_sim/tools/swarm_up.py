@@ -33,9 +33,9 @@ from swarm_sim.tools.bringup import (
     CONTROLLERS,
     parse_prefix,
     plan_graph,
-    policy_factory,
     ProcessGraph,
 )
+from swarm_sim.tools.plugins import policy_factory
 from swarm_sim.tools.run_output import prepare_output_dir, write_run_folder
 
 

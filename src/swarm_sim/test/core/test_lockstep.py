@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from swarm_sim.core.lockstep import CommandWait, StepBarrier, TickMonitor
+from swarm_sim.core.lockstep import CommandWait, SilenceWatch, StepBarrier, TickMonitor
 
 
 def barrier(n=3, now=100.0):
@@ -144,3 +144,18 @@ def test_a_controller_without_publisher_for_a_second_is_gone_and_not_waited_for(
     assert not w.unresponsive     # gone is not the same as timed out
     w.publishers(1, 2.0)
     assert w.expects()
+
+
+# -- SilenceWatch ---------------------------------------------------------------------------
+
+def test_an_input_is_silent_after_the_limit_once_and_back_when_it_comes():
+    w = SilenceWatch(0.75)
+    assert w.check(100.0) is None             # nothing came yet: waiting, not silent
+    assert not w.fed(100.0)
+    assert w.check(100.7) is None and not w.silent
+    silence = w.check(100.8)
+    assert silence is not None and abs(silence - 0.8) < 1e-9
+    assert w.silent and abs(w.silent_for(101.5) - 1.5) < 1e-9
+    assert w.check(102.0) is None             # said once per silence
+    assert w.fed(102.1) and not w.silent      # back
+    assert w.silent_for(102.2) == 0.0

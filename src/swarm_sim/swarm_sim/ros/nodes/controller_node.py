@@ -109,7 +109,7 @@ class ControllerNode(Node):
         self._world = None          # (stamp_ns, WorldArrays)
         self._last_cmd = None       # (stamp_ns, TwistStamped)
         state_qos = qos.state_qos(cfg['clock'])
-        # raw: the odometry arrives serialized and is decoded with struct (conversions.py)
+        # raw: the odometry arrives serialized and is decoded with struct (ros/codec.py)
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos, raw=True)
         self.create_subscription(SwarmState, 'observed_states', self._on_states, state_qos)
         self.create_subscription(World, 'observed_world', self._on_world, state_qos)

@@ -56,7 +56,7 @@ class MetricsNode(Node):
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos,
-                                 raw=True)   # decoded with NumPy (conversions.py)
+                                 raw=True)   # decoded with NumPy (ros/codec.py)
         self.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
         self._last_step = -1
         self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75,

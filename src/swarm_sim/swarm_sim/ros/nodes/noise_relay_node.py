@@ -98,7 +98,7 @@ class NoiseRelayNode(Node):
         self.world_pub = self.create_publisher(World, 'observed_world', state_qos)
         self.create_subscription(World, '/swarm/world', self._on_world,
                                  qos.LATCHED_READER)
-        # raw: every PID step's state arrives, only a tick's is decoded (conversions.py)
+        # raw: every PID step's state arrives, only a tick's is decoded (ros/codec.py)
         self.create_subscription(SwarmState, '/swarm/states', self._on_states, state_qos,
                                  raw=True)
         self.health = Health(self, watch_topic='/swarm/states', silence_s=0.75,

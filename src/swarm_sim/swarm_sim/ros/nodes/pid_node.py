@@ -98,7 +98,7 @@ class PidNode(Node):
         state_qos = qos.state_qos(cfg['clock'])
         self.rpm_pub = self.create_publisher(MotorCommand, 'motor_rpm', qos.COMMAND)
         self._rpm_writer = MotorCommandWriter()   # publishes serialized commands
-        # raw: the odometry arrives serialized and is decoded with struct (conversions.py)
+        # raw: the odometry arrives serialized and is decoded with struct (ros/codec.py)
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos, raw=True)
         self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd, qos.COMMAND)
         self._cmd_topic = self.resolve_topic_name('cmd_vel')
