@@ -68,13 +68,14 @@ def _param_text(value):
 
 
 def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
-               filter_sigma=0.0, shield=False):
+               filter_sigma=0.0, shield=False, recording=False):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``noise`` is a :class:`swarm_sim.core.noise.NoiseParams` for every relay; ``seed`` seeds the
     episode and, combined with each drone id, its relay's noise; ``filter_sigma`` is every
     controller's observation filter (0: none); ``shield`` turns on every controller's safety
-    shield with the defaults of :class:`swarm_sim.core.safety.SafetyParams`.
+    shield with the defaults of :class:`swarm_sim.core.safety.SafetyParams`; ``recording``: the
+    bring-up's node records the flight, so step 0 also waits for the recorder's subscription.
     """
     from swarm_sim.core.noise import NoiseParams
     from swarm_sim.core.safety import SafetyParams
@@ -86,11 +87,13 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     clock = scenario.clock
     rates = (('clock', clock), ('pid_hz', scenario.pid_hz))
     # Step 0 waits for the whole graph: each odom read by a PID and a controller, the states by
-    # every relay, the metrics node and the bring-up's recorder. /clock at the controller rate:
+    # every relay, the metrics node, the bring-up's supervisor and, when it records, its
+    # recorder (which subscribes on its next scan of the graph). /clock at the controller rate:
     # control keys on message stamps, and 3N+1 clock callbacks per PID step are not free.
     sim_params = [('scenario', str(scenario_file)), ('n_drones', scenario.n_drones),
                   ('clock', clock), ('seed', seed), ('duration_s', float(scenario.duration_s)),
-                  ('min_odom_subscribers', 2), ('min_state_subscribers', scenario.n_drones + 2),
+                  ('min_odom_subscribers', 2), ('min_state_subscribers',
+                   scenario.n_drones + 2 + bool(recording)),
                   ('clock_hz', scenario.ctrl_hz)]
     specs = [
         NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),

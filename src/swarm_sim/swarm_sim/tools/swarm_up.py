@@ -393,7 +393,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     from rclpy.signals import SignalHandlerOptions
 
     specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
-                       scenario.seed, args.filter_sigma, args.shield)
+                       scenario.seed, args.filter_sigma, args.shield, recording=args.record)
     # Ctrl-C and SIGTERM end the flight as a KeyboardInterrupt in this loop, not through
     # rclpy's handler: that shuts the context down under a spinning executor, which then
     # raises ExternalShutdownException or, inside its wait, a bare RuntimeError.

@@ -220,4 +220,5 @@ def test_type_without_schema_at_run_time_is_logged_once_and_skipped(ros_context,
     assert len(warnings) == 2, warnings   # once per type, not once per scan
     assert all('rcl_interfaces' in text for text in warnings)
     _, messages = _read_mcap(path)
-    assert {topic for topic, _, _ in messages} == {'/test/motor_rpm'}
+    topics = {topic for topic, _, _ in messages}   # (and whatever else the domain publishes)
+    assert '/test/motor_rpm' in topics and not topics & {'/rosout', '/parameter_events'}, topics
