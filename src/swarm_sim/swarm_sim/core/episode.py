@@ -20,7 +20,6 @@ from swarm_sim.core.physics import DRONE_DRONE, SwarmPhysics
 from swarm_sim.core.pid import DronePid
 from swarm_sim.core.pipeline import DronePipeline
 from swarm_sim.core.reward import EpisodeMetrics, RewardParams
-from swarm_sim.core.safety import SafetyParams
 from swarm_sim.core.world import world_arrays
 
 
@@ -65,7 +64,6 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     noise = NoiseParams() if noise is None else noise
     reward = RewardParams() if reward is None else reward
     loop = LoopParams() if loop is None else loop
-    safety = SafetyParams(distance=0.0) if safety is None else safety
     sc = scenario
     seed = sc.seed if seed is None else int(seed)
     n = sc.n_drones
