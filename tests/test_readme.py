@@ -172,10 +172,11 @@ class OdomProbe:
 
 #: The README first, then the docs pages with commands (docs/results.md holds the experiments,
 #: docs/generalization.md the generalization benchmark and the default model's training,
-#: docs/noise.md flying under perception noise and gnn_robust's training).
+#: docs/noise.md flying under perception noise and gnn_robust's training, docs/live.md the
+#: markers, the live server and the videos).
 BLOCKS = (readme_blocks() + readme_blocks(ROOT / 'docs' / 'results.md')
           + readme_blocks(ROOT / 'docs' / 'generalization.md')
-          + readme_blocks(ROOT / 'docs' / 'noise.md'))
+          + readme_blocks(ROOT / 'docs' / 'noise.md') + readme_blocks(ROOT / 'docs' / 'live.md'))
 _RAN = set()   # commands run by an earlier block (./scripts/demo is in two)
 CASES = [pytest.param(kind, commands, id=f'block{index}-{kind.replace(" ", "-")}')
          for index, (kind, commands) in enumerate(BLOCKS)]

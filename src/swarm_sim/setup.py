@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/params', glob('config/params/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -30,10 +31,13 @@ setup(
             'pid_node = swarm_sim.ros.nodes.pid_node:main',
             'noise_relay = swarm_sim.ros.nodes.noise_relay_node:main',
             'metrics_node = swarm_sim.ros.nodes.metrics_node:main',
+            'markers_node = swarm_sim.ros.nodes.markers_node:main',
             'swarm_up = swarm_sim.tools.swarm_up:main',
             'inject = swarm_sim.tools.inject:main',
             'experiment = swarm_sim.tools.experiment:main',
             'flood = swarm_sim.tools.flood:main',
+            'flight_video = swarm_sim.tools.video:main',
+            'markers_view = swarm_sim.tools.markers_view:main',
         ],
         # Node classes, for composing several in one process (swarm_sim.tools.bringup).
         'swarm_stack.nodes': [
@@ -41,6 +45,7 @@ setup(
             'swarm_sim.pid_node = swarm_sim.ros.nodes.pid_node:PidNode',
             'swarm_sim.noise_relay = swarm_sim.ros.nodes.noise_relay_node:NoiseRelayNode',
             'swarm_sim.metrics_node = swarm_sim.ros.nodes.metrics_node:MetricsNode',
+            'swarm_sim.markers_node = swarm_sim.ros.nodes.markers_node:MarkersNode',
         ],
     },
 )

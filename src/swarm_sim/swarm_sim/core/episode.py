@@ -41,6 +41,7 @@ class EpisodeResult:
     velocity: np.ndarray    # (T, N, 3) [m/s]
     metrics: dict           # the metric keys of summary.json
     contacts: list = field(default_factory=list)   # physics.ContactEvent of the episode
+    contact_log: list = field(default_factory=list)  # [time_s, [drone ids]] of each collision
     wall_time_s: float = 0.0
 
 
@@ -118,4 +119,5 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     return EpisodeResult(
         t=np.arange(len(positions)) / sc.pid_hz, position=np.array(positions),
         velocity=np.array(velocities), metrics=metrics.summary(), contacts=contacts,
+        contact_log=metrics.contacts,
         wall_time_s=time.perf_counter() - started)

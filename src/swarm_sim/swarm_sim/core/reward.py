@@ -111,6 +111,7 @@ class EpisodeMetrics:
         self.drones = {i: DroneRecord(id=i) for i in self.ids}
         self.collisions = 0
         self.first_collision_time_s = None
+        self.contacts = []   # [time_s, [drone ids]] of every collision counted
         self.min_pair_distance = math.inf
         self.min_obstacle_clearance = math.inf
         self.episode_reward = 0.0
@@ -149,6 +150,7 @@ class EpisodeMetrics:
         if any(i not in self.drones for i in involved):
             return False
         self.collisions += 1
+        self.contacts.append([float(time_s), involved])
         if self.first_collision_time_s is None:
             self.first_collision_time_s = float(time_s)
         for i in involved:

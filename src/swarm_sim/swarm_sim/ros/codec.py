@@ -324,3 +324,40 @@ def read_velocity_setpoint(msg, max_speed):
     if speed > max_speed:
         raise MessageError(f'setpoint speed {speed:.3g} m/s is above {max_speed:g} m/s')
     return stamp_to_ns(msg.header.stamp), np.array([x, y])
+
+
+def fill_marker_array(shapes, stamp_ns, frame_id='world'):
+    """Return a ``visualization_msgs/MarkerArray`` of :class:`swarm_sim.core.scene.Shape` s.
+
+    Every marker is stamped ``stamp_ns`` (sim time) in ``frame_id``, action ADD, without a
+    lifetime: each frame replaces the markers of the same namespace and id.
+    """
+    from geometry_msgs.msg import Point
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    types = {'sphere': Marker.SPHERE, 'cylinder': Marker.CYLINDER,
+             'arrow': Marker.ARROW, 'line_strip': Marker.LINE_STRIP,
+             'line_list': Marker.LINE_LIST, 'sphere_list': Marker.SPHERE_LIST,
+             'text': Marker.TEXT_VIEW_FACING}
+    out = MarkerArray()
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    for shape in shapes:
+        m = Marker()
+        m.header.stamp.sec, m.header.stamp.nanosec = sec, nanosec
+        m.header.frame_id = frame_id
+        m.ns, m.id, m.type, m.action = shape.namespace, int(shape.id), \
+            types[shape.kind], Marker.ADD
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = \
+            (float(v) for v in shape.position)
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = (float(v) for v in shape.scale)
+        m.color.r, m.color.g, m.color.b, m.color.a = (float(v) for v in shape.color)
+        if shape.points is not None:
+            m.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in shape.points]
+        if shape.colors is not None:
+            m.colors = [ColorRGBA(r=float(r), g=float(g), b=float(b), a=float(a))
+                        for r, g, b, a in shape.colors]
+        m.text = shape.text
+        out.markers.append(m)
+    return out

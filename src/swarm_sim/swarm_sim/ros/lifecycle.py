@@ -9,7 +9,13 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from swarm_sim.ros.params import ConfigError, help_text
+from swarm_sim.ros.params import (
+    check_overrides,
+    ConfigError,
+    help_text,
+    read_params_file,
+    ros_params_files,
+)
 
 
 def run_node(node_class, args=None, prog=None):
@@ -17,10 +23,22 @@ def run_node(node_class, args=None, prog=None):
 
     ``node_class`` carries ``PARAMS`` (a list of :class:`swarm_sim.ros.params.Param`) and a
     docstring, which make up its ``--help``. A :class:`ConfigError` at start-up ends the process
-    with one ``error:`` line and status 2 instead of a traceback.
+    with one ``error:`` line and status 2 instead of a traceback; so does a parameter given
+    (``--params-file``, ``-p``) that the node does not declare
+    (:func:`swarm_sim.ros.params.check_given` says when a wildcard section's is ignored).
     """
     argv = sys.argv if args is None else args
-    user_args = remove_ros_args(args=argv)[1:]
+    params_files = ros_params_files(argv)
+    try:
+        for path in params_files:   # before rcl reads them: its errors are long and cryptic
+            read_params_file(path)
+        user_args = remove_ros_args(args=argv)[1:]
+    except ConfigError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+    except RuntimeError as error:   # rclpy's RCLError: a --ros-args rcl does not take
+        print(f'error: {_rcl_message(error)}', file=sys.stderr)
+        return 2
     if '-h' in user_args or '--help' in user_args:
         doc = (node_class.__doc__ or '').strip()
         print(help_text(prog or node_class.__name__, doc, node_class.PARAMS))
@@ -38,6 +56,7 @@ def run_node(node_class, args=None, prog=None):
     node = executor = None
     try:
         node = node_class()
+        check_overrides(node, params_files)
         executor = make_executor(os.environ.get('SWARM_EXECUTOR', 'events'))
         executor.add_node(node)
         # A loop of spin_once: EventsExecutor.spin() has been seen to stall here.
@@ -55,6 +74,11 @@ def run_node(node_class, args=None, prog=None):
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _rcl_message(error):
+    """Return rcl's error message on one line, without its source locations."""
+    return ' '.join(str(error).split(', at /')[0].split()) + ' (see --help)'
 
 
 def make_executor(kind='events', context=None):

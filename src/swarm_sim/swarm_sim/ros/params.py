@@ -1,6 +1,8 @@
 """Typed, described ROS parameters: one spec serves ``declare_parameter`` and ``--help``."""
 
 from dataclasses import dataclass
+import difflib
+from importlib.metadata import entry_points
 import re
 from typing import Any
 
@@ -10,6 +12,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+import yaml
 
 
 class ConfigError(ValueError):
@@ -62,16 +65,52 @@ class Param:
 
 
 def declare(node, params):
-    """Declare ``params`` on ``node``; return their validated values as a dict."""
+    """Declare ``params`` on ``node``; return their validated values as a dict.
+
+    A value of the wrong type or out of range (from ``--params-file``, ``-p`` or
+    ``parameter_overrides``) raises ConfigError naming the node, the parameter and what it takes.
+    """
+    fqn = node.get_fully_qualified_name()
     values = {}
     for param in params:
+        override = getattr(node, '_parameter_overrides', {}).get(param.name)
+        if override is not None:
+            mismatch = type_mismatch(param, override.value)
+            if mismatch:
+                raise ConfigError(f'{fqn}: {mismatch} (see --help)')
+            try:   # before rclpy's own range check, whose message is long and cryptic
+                param.check(override.value)
+            except ConfigError as error:
+                raise ConfigError(f'{fqn}: {error} (see --help)') from None
         try:
             value = node.declare_parameter(param.name, param.default,
                                            param.descriptor()).value
         except Exception as error:  # rclpy raises several types for bad overrides
-            raise ConfigError(f'parameter {param.name}: {error}') from None
-        values[param.name] = param.check(value)
+            raise ConfigError(f'{fqn}: parameter {param.name}: {error}') from None
+        try:
+            values[param.name] = param.check(value)
+        except ConfigError as error:
+            raise ConfigError(f'{fqn}: {error}') from None
     return values
+
+
+_TYPE_WORDS = {bool: 'true or false', int: 'an integer', float: 'a float', str: 'a string'}
+
+
+def type_mismatch(param, value):
+    """Return why ``value`` cannot be ``param``'s value (ROS types are strict), or ''.
+
+    As in rcl, an integer is no float: ``2`` for a float parameter is a mismatch (write 2.0).
+    """
+    want = type(param.default)
+    if type(value) is want or want not in _TYPE_WORDS:
+        return ''
+    hint = ''
+    if want is float and type(value) is int:
+        hint = f' (write {float(value)!r}, not {value})'
+    given = _TYPE_WORDS.get(type(value), f'a {type(value).__name__}')
+    return (f'parameter {param.name}={value!r} is {given}, expected {_TYPE_WORDS[want]} like '
+            f'its default {param.default!r}{hint}')
 
 
 def validating_callback(params, apply):
@@ -147,3 +186,177 @@ def check_rates(pid_hz, ctrl_hz):
     if pid_hz % ctrl_hz:
         raise ConfigError(f'ctrl_hz={ctrl_hz} does not divide pid_hz={pid_hz}: choose rates '
                           'whose ratio is an integer (defaults 40 and 5)')
+
+
+# -- parameters files (--ros-args --params-file FILE) ----------------------------------------
+
+#: Parameters that rclpy declares on every node itself.
+RCLPY_PARAMS = ('use_sim_time', 'start_type_description_service')
+
+_TOKEN = re.compile(r'\*\*?|[A-Za-z_][A-Za-z0-9_]*')
+
+
+class _RclLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading ``1e6`` as the float that rcl's parser makes of it."""
+
+
+_RclLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
+def read_params_file(path):
+    """Return the sections of a ROS parameters file as ``[(pattern, {name: value})]``.
+
+    ``pattern`` is the section's node name, wildcards kept (``/**/pid``, ``/drone0/*``), with
+    the leading ``/`` that rcl adds; nested namespaces (``drone0: pid: ros__parameters:``) are
+    joined; nested parameter maps become dotted names. Raises ConfigError (one line) for a file
+    that is missing or is not in the ``/node_name: ros__parameters:`` layout.
+    """
+    try:
+        with open(path) as f:
+            data = yaml.load(f, Loader=_RclLoader)
+    except OSError as error:
+        raise ConfigError(f'cannot read parameters file {path}: {error.strerror}') from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None)
+        where = f' (line {mark.line + 1})' if mark is not None else ''
+        raise ConfigError(f'parameters file {path} is not valid YAML{where}: '
+                          f'{getattr(error, "problem", None) or error}') from None
+    layout = ("give '/NODE_NAME:' sections holding 'ros__parameters:' maps, e.g. "
+              "'/**/pid: {ros__parameters: {max_speed: 1.5}}'")
+    if not isinstance(data, dict) or not data:
+        raise ConfigError(f'parameters file {path} holds no node sections: {layout}')
+    sections = []
+
+    def walk(prefix, mapping):
+        for key, value in mapping.items():
+            key = str(key)
+            if key == 'ros__parameters':
+                if not isinstance(value, dict):
+                    raise ConfigError(f"parameters file {path}: 'ros__parameters' of "
+                                      f"'{prefix or '/'}' is not a map of parameters")
+                sections.append((prefix, _flatten('', value)))
+                continue
+            if not isinstance(value, dict):
+                where = f"section '{prefix}' holds {key!r} outside" if prefix else \
+                    f'{key!r} is not a node section with'
+                raise ConfigError(f"parameters file {path}: {where} 'ros__parameters': {layout}")
+            name = f'{prefix}/{key.strip("/")}'
+            tokens = name.strip('/').split('/')
+            if not all(_TOKEN.fullmatch(token) for token in tokens):
+                raise ConfigError(f'parameters file {path}: section {key!r} is not a node name: '
+                                  "use names, '*' for one name and '**' for any names, "
+                                  "e.g. '/**/pid' or '/drone0/*'")
+            walk(name, value)
+
+    walk('', data)
+    return sections
+
+
+def _flatten(prefix, mapping):
+    flat = {}
+    for key, value in mapping.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):   # nested parameter names: a: {b: 1} is a.b
+            flat.update(_flatten(f'{name}.', value))
+        else:
+            flat[name] = value
+    return flat
+
+
+def section_matches(pattern, fqn):
+    """Whether the section ``pattern`` applies to node ``fqn``, as rcl matches them.
+
+    ``*`` stands for one name, ``**`` for any number (none included): ``/**/pid`` matches
+    ``/pid`` and ``/drone0/pid``, ``/*`` only nodes in the root namespace.
+    """
+    parts = []
+    for token in pattern.strip('/').split('/'):
+        parts.append({'**': '(?:/[^/]+)*', '*': '/[^/]+'}.get(token, '/' + re.escape(token)))
+    return re.fullmatch(''.join(parts), fqn) is not None
+
+
+def names_node(pattern):
+    """Whether the section ``pattern`` names its node (its last name is no wildcard)."""
+    return not pattern.rstrip('/').rsplit('/', 1)[-1].startswith('*')
+
+
+def ros_params_files(argv):
+    """Return the files given as ``--params-file FILE`` in the ``--ros-args`` of ``argv``."""
+    files, in_ros_args = [], False
+    for i, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros_args = True
+        elif arg == '--' and in_ros_args:
+            in_ros_args = False
+        elif in_ros_args and arg == '--params-file' and i + 1 < len(argv):
+            files.append(argv[i + 1])
+    return files
+
+
+def stack_parameter_names():
+    """Return the names that some node of the installed stack declares (and rclpy's own).
+
+    The node classes come from the ``swarm_stack.nodes`` entry points; loading them imports
+    their packages (the GNN's: torch), so this runs only for a parameter no node declares.
+    """
+    names = set(RCLPY_PARAMS)
+    for ep in entry_points(group='swarm_stack.nodes'):
+        try:
+            names.update(param.name for param in ep.load().PARAMS)
+        except (ImportError, AttributeError):
+            continue   # a broken plug-in: its own start says so
+    return names
+
+
+def check_given(fqn, params, declared, given, sections, stack_names=stack_parameter_names):
+    """Raise ConfigError (one line) for a parameter given to node ``fqn`` that it ignores.
+
+    ``params``: the node's Params (for the message); ``declared``: every name it declares
+    (rclpy's own included); ``given``: the names it was given (``--params-file``, ``-p``,
+    ``parameter_overrides``); ``sections``: ``[(file, pattern, values)]`` of the parameters
+    files. A name the node does not declare is an error when it comes from a section that names
+    this node (``/drone0/pid``, ``/**/pid``), from ``-p``, or when no node of the stack declares
+    it; from a wildcard section (``/**``, ``/drone0/*``) it belongs to another kind of node and
+    is ignored, as ROS does.
+    """
+    problems = []
+    matching = [(file, pattern, values) for file, pattern, values in sections
+                if section_matches(pattern, fqn)]
+    for name in sorted(set(given) - set(declared)):
+        found = [(file, pattern) for file, pattern, values in matching if name in values]
+        named = [(file, pattern) for file, pattern in found if names_node(pattern)]
+        if named:
+            problems.append((name, f"in section '{named[0][1]}' of --params-file "
+                                   f'{named[0][0]}'))
+        elif not found:
+            problems.append((name, 'given with -p'))
+        elif name not in stack_names():
+            problems.append((name, f"in section '{found[0][1]}' of --params-file "
+                                   f'{found[0][0]}, and no node of the stack declares it'))
+    if not problems:
+        return
+    names = [param.name for param in params]
+    name, source = problems[0]
+    close = difflib.get_close_matches(name, names, n=1)
+    more = f' (and {", ".join(repr(p[0]) for p in problems[1:])})' if problems[1:] else ''
+    raise ConfigError(
+        f"{fqn}: unknown parameter '{name}' {source}{more}; "
+        + (f"did you mean '{close[0]}'? " if close else '')
+        + f'its parameters are: {", ".join(names)} (see --help)')
+
+
+def check_overrides(node, params_files=()):
+    """Raise ConfigError if ``node`` was given a parameter it ignores (see :func:`check_given`).
+
+    Call it once the node has declared all its parameters; ``params_files`` are the files of
+    its ``--params-file`` arguments (:func:`ros_params_files`).
+    """
+    sections = [(file, pattern, values) for file in params_files
+                for pattern, values in read_params_file(file)]
+    given = getattr(node, '_parameter_overrides', {})   # rclpy's resolved overrides
+    declared = [name for name in given if node.has_parameter(name)]
+    check_given(node.get_fully_qualified_name(), getattr(node, 'PARAMS', ()), declared, given,
+                sections)

@@ -37,6 +37,7 @@ GRAPH_MESSAGE_TYPES = (
     'swarm_msgs/msg/SwarmEvent',              # /swarm/events (sim_node)
     'swarm_msgs/msg/SwarmMetrics',            # /swarm/metrics (metrics_node)
     'swarm_msgs/msg/MotorCommand',            # /drone<i>/motor_rpm (pid_node)
+    'visualization_msgs/msg/MarkerArray',     # /swarm/markers (markers_node)
 )
 
 _SEPARATOR = '=' * 80
@@ -163,8 +164,96 @@ def _prefix_hint(packages):
             'ROS 2 setup.bash) and rerun')
 
 
-class McapRecorder:
-    """Subscribes to every topic that appears and writes what arrives to ``path``.
+class GraphTap:
+    """Subscribes, serialized, to every topic of the graph as it appears; a base class.
+
+    Every ``scan_period_s`` it looks for new topics with publishers; for each it assembles the
+    type's ``ros2msg`` definition (:func:`message_definition`), asks :meth:`open_channel` for a
+    channel, and hands each message's CDR bytes to :meth:`write`. Each subscription mirrors
+    the reliability and durability of the topic's publishers, so latched topics come too. A
+    topic whose type has no schema is logged once per type and skipped (:attr:`skipped`).
+    """
+
+    def __init__(self, node, scan_period_s=0.5, label='recorder'):
+        self.node = node
+        self.label = label
+        self.scan_period_s = scan_period_s
+        self._channels = {}
+        self._definitions = {}
+        self._subscriptions = []
+        self._timer = None
+        self._done = False     # closed: takes no more messages
+        self.skipped = {}        # topic -> its type, which cannot be tapped
+        self.unrecordable = {}   # type -> why (logged once)
+        self.count = 0
+
+    def start(self):
+        """Scan now, and every ``scan_period_s`` from now on (wall time)."""
+        from rclpy.clock import Clock, ClockType
+
+        self._timer = self.node.create_timer(self.scan_period_s, self._scan,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._scan()
+
+    def open_channel(self, topic, ros_type, definition):
+        """Return the channel ``topic``'s messages go to (passed back to :meth:`write`)."""
+        raise NotImplementedError
+
+    def write(self, channel, data):
+        """Take one serialized message of ``channel``'s topic."""
+        raise NotImplementedError
+
+    def _scan(self):
+        if self._done:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._channels or topic in self.skipped or len(types) != 1 or \
+                    topic.endswith('/_action/status'):
+                continue
+            publishers = self.node.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            ros_type = types[0]
+            try:
+                msg_class = _message_class(ros_type)
+                if ros_type not in self._definitions:
+                    self._definitions[ros_type] = message_definition(ros_type)
+            except (LookupError, OSError, ValueError, ImportError, AttributeError) as error:
+                self._skip(topic, ros_type, error)   # SchemaError, or anything a type may raise
+                continue
+            channel = self.open_channel(topic, ros_type, self._definitions[ros_type])
+            self._channels[topic] = channel
+            self._subscriptions.append(self.node.create_subscription(
+                msg_class, topic, lambda data, c=channel: self._take(c, data),
+                _mirror_qos(publishers), raw=True))
+
+    def _take(self, channel, data):
+        if not self._done:
+            self.write(channel, data)
+            self.count += 1
+
+    def _skip(self, topic, ros_type, error):
+        self.skipped[topic] = ros_type
+        if ros_type in self.unrecordable:
+            return
+        self.unrecordable[ros_type] = str(error)
+        self.node.get_logger().warning(
+            f'{self.label}: not taking {topic} nor any other {ros_type} topic: {error}')
+
+    def _stop(self):
+        """Take no more messages: drop the scan timer and the subscriptions."""
+        self._done = True   # keeps the callbacks out, whatever follows
+        subscriptions, timer = self._subscriptions, self._timer
+        self._subscriptions, self._timer = [], None
+        with contextlib.suppress(Exception):   # after Ctrl-C the context may be gone
+            for subscription in subscriptions:
+                self.node.destroy_subscription(subscription)
+            if timer is not None:
+                self.node.destroy_timer(timer)
+
+
+class McapRecorder(GraphTap):
+    """Records every topic that appears to ``path`` (see :class:`GraphTap`).
 
     The file is written as ``.<name>.part`` in the same folder and renamed to ``path`` once
     :meth:`close` finished it, so ``path`` is always a complete MCAP or absent. :meth:`close`
@@ -178,29 +267,19 @@ class McapRecorder:
 
     def __init__(self, node, path, scan_period_s=0.5):
         from mcap.writer import CompressionType, Writer
-        from rclpy.clock import Clock, ClockType
 
-        self.node = node
+        super().__init__(node, scan_period_s, label='recorder')
         self.path = Path(path)
         self.partial_path = self.path.with_name(f'.{self.path.name}.part')
         self._schemas = {}
-        self._channels = {}
-        self._subscriptions = []
-        self._timer = None
-        self._done = False     # closed or aborted: takes no more messages
         self._failed = False   # a write to the file raised: it cannot be finished
-        self.skipped = {}        # topic -> its type, which cannot be recorded
-        self.unrecordable = {}   # type -> why (logged once)
-        self.count = 0
         self.kept = False      # close() gave the finished file its name
         self._stream = open(self.partial_path, 'wb')
         try:
             self.path.unlink(missing_ok=True)   # an earlier run's: the folder holds this run's
             self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
             self._writing(self._writer.start, profile='ros2', library='swarm_sim recorder')
-            self._timer = node.create_timer(scan_period_s, self._scan,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self._scan()
+            self.start()
         except BaseException:
             self.abort()
             raise
@@ -219,60 +298,20 @@ class McapRecorder:
             self._failed = True
             raise
 
-    def _scan(self):
-        if self._done:
-            return
-        for topic, types in self.node.get_topic_names_and_types():
-            if topic in self._channels or topic in self.skipped or len(types) != 1 or \
-                    topic.endswith('/_action/status'):
-                continue
-            publishers = self.node.get_publishers_info_by_topic(topic)
-            if not publishers:
-                continue
-            ros_type = types[0]
-            try:
-                msg_class = _message_class(ros_type)
-                definition = None if ros_type in self._schemas else message_definition(ros_type)
-            except (LookupError, OSError, ValueError, ImportError, AttributeError) as error:
-                self._skip(topic, ros_type, error)   # SchemaError, or anything a type may raise
-                continue
-            if definition is not None:
-                self._schemas[ros_type] = self._writing(
-                    self._writer.register_schema, name=ros_type.replace('/msg/', '/'),
-                    encoding='ros2msg', data=definition.encode())
-            channel = self._writing(self._writer.register_channel, topic=topic,
-                                    message_encoding='cdr', schema_id=self._schemas[ros_type])
-            self._channels[topic] = channel
-            self._subscriptions.append(self.node.create_subscription(
-                msg_class, topic, lambda data, c=channel: self._write(c, data),
-                _mirror_qos(publishers), raw=True))
+    def open_channel(self, topic, ros_type, definition):
+        """Register the topic's channel (and its type's schema, once) in the MCAP file."""
+        if ros_type not in self._schemas:
+            self._schemas[ros_type] = self._writing(
+                self._writer.register_schema, name=ros_type.replace('/msg/', '/'),
+                encoding='ros2msg', data=definition.encode())
+        return self._writing(self._writer.register_channel, topic=topic,
+                             message_encoding='cdr', schema_id=self._schemas[ros_type])
 
-    def _skip(self, topic, ros_type, error):
-        self.skipped[topic] = ros_type
-        if ros_type in self.unrecordable:
-            return
-        self.unrecordable[ros_type] = str(error)
-        self.node.get_logger().warning(
-            f'recorder: not recording {topic} nor any other {ros_type} topic: {error}')
-
-    def _write(self, channel, data):
-        if self._done:
-            return
+    def write(self, channel, data):
+        """Write one message, stamped with the wall time it arrived."""
         now = time.time_ns()
         self._writing(self._writer.add_message, channel_id=channel, log_time=now,
                       publish_time=now, data=bytes(data), sequence=self.count)
-        self.count += 1
-
-    def _stop(self):
-        """Take no more messages: drop the scan timer and the subscriptions."""
-        self._done = True   # keeps the callbacks out, whatever follows
-        subscriptions, timer = self._subscriptions, self._timer
-        self._subscriptions, self._timer = [], None
-        with contextlib.suppress(Exception):   # after Ctrl-C the context may be gone
-            for subscription in subscriptions:
-                self.node.destroy_subscription(subscription)
-            if timer is not None:
-                self.node.destroy_timer(timer)
 
     def close(self):
         """Finish the file (the summary section makes it indexable) and rename it to ``path``.

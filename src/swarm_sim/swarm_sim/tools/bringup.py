@@ -9,7 +9,7 @@ No launch files: :func:`plan_graph` lists the nodes of DESIGN.md's topic graph f
   through the ``swarm_stack.nodes`` entry points of the packages (:mod:`.plugins`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import fnmatch
 import os
 from pathlib import Path
@@ -34,6 +34,7 @@ class NodeSpec:
     name: str
     namespace: str
     params: tuple   # ((name, value), ...)
+    params_file: str | None = None   # --params-file, applied before (under) ``params``
 
     @property
     def label(self):
@@ -54,6 +55,8 @@ class NodeSpec:
     def ros_args(self):
         """Return the ``--ros-args`` part of the command line."""
         args = ['--ros-args', '-r', f'__ns:={self.namespace}', '-r', f'__node:={self.name}']
+        if self.params_file:   # first: rcl applies later arguments over earlier ones
+            args += ['--params-file', self.params_file]
         for key, value in self.params:
             args += ['-p', f'{key}:={_param_text(value)}']
         return args
@@ -68,14 +71,19 @@ def _param_text(value):
 
 
 def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
-               filter_sigma=0.0, shield=False, recording=False):
+               filter_sigma=0.0, shield=False, recording=False, markers=False,
+               params_file=None):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``noise`` is a :class:`swarm_sim.core.noise.NoiseParams` for every relay; ``seed`` seeds the
     episode and, combined with each drone id, its relay's noise; ``filter_sigma`` is every
     controller's observation filter (0: none); ``shield`` turns on every controller's safety
     shield with the defaults of :class:`swarm_sim.core.safety.SafetyParams`; ``recording``: the
-    bring-up's node records the flight, so step 0 also waits for the recorder's subscription.
+    bring-up's node records the flight, so step 0 also waits for the recorder's subscription;
+    ``markers``: the graph has a markers node (``/swarm/markers``, drawing drone 0's view);
+    ``params_file`` goes to every node as ``--params-file``, under the graph's own values: what
+    the graph sets (the scenario, its drone count, clock, seed and rates, the noise, the model,
+    the filter and the shield) wins over the file (see :func:`check_params_file`).
     """
     from swarm_sim.core.noise import NoiseParams
     from swarm_sim.core.safety import SafetyParams
@@ -93,13 +101,18 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     sim_params = [('scenario', str(scenario_file)), ('n_drones', scenario.n_drones),
                   ('clock', clock), ('seed', seed), ('duration_s', float(scenario.duration_s)),
                   ('min_odom_subscribers', 2), ('min_state_subscribers',
-                   scenario.n_drones + 2 + bool(recording)),
+                   scenario.n_drones + 2 + bool(recording) + bool(markers)),
                   ('clock_hz', scenario.ctrl_hz)]
     specs = [
         NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
         NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',
                  (*rates, ('use_sim_time', True))),
     ]
+    if markers:
+        specs.append(NodeSpec('swarm_sim', 'markers_node', 'markers', '/swarm', (
+            *rates, ('ctrl_hz', scenario.ctrl_hz), ('use_sim_time', True),
+            ('perceived_drone', 0), ('filter_sigma', float(filter_sigma)),
+            ('safety_distance', SafetyParams().distance if shield else 0.0))))
     noise_params = tuple((name, getattr(noise, name)) for name in (
         'position_sigma', 'velocity_sigma', 'goal_sigma', 'obstacle_sigma', 'model', 'dropout',
         'delay_steps'))
@@ -116,7 +129,51 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
             NodeSpec('swarm_sim', 'pid_node', 'pid', ns,
                      (*common, ('ctrl_hz', scenario.ctrl_hz))),
         ]
+    if params_file:
+        path = str(Path(params_file).resolve())   # the nodes may run elsewhere (--prefix)
+        specs = [replace(spec, params_file=path) for spec in specs]
     return specs
+
+
+def check_params_file(params_file, scenario, controller='gnn', markers=False):
+    """Raise ConfigError (one line) unless ``params_file`` suits the graph of ``scenario``.
+
+    Checks what each node would do at start-up, before anything starts: the file's layout, then
+    for every node of the graph the names its sections give it (the rule of
+    :func:`swarm_sim.ros.params.check_given`) and the types and ranges of the values that reach
+    it. A value the graph sets itself never reaches the node, so it is not checked.
+    """
+    from swarm_sim.ros.params import (
+        check_given,
+        ConfigError,
+        RCLPY_PARAMS,
+        read_params_file,
+        section_matches,
+        type_mismatch,
+    )
+
+    sections = [(str(params_file), pattern, values)
+                for pattern, values in read_params_file(params_file)]
+    for spec in plan_graph('', scenario, controller, markers=markers):
+        params = node_class(spec.package, spec.executable).PARAMS
+        by_name = {param.name: param for param in params}
+        given = {}
+        for _, pattern, values in sections:
+            if section_matches(pattern, spec.label):
+                given.update(values)
+        check_given(spec.label, params, [*by_name, *RCLPY_PARAMS], given, sections)
+        graph_set = {key for key, _ in spec.params}
+        for name, value in given.items():
+            if name in by_name and name not in graph_set:
+                param = by_name[name]
+                problem = type_mismatch(param, value)
+                if not problem:
+                    try:
+                        param.check(value)
+                    except ConfigError as error:
+                        problem = str(error)
+                if problem:
+                    raise ConfigError(f'{spec.label}: {problem} (see its --help)')
 
 
 def executable_path(package, executable):
@@ -264,13 +321,18 @@ class ComposedGraph:
         """Instantiate every node and add it to the executor."""
         from rclpy.parameter import Parameter
 
+        from swarm_sim.ros.params import check_overrides
+
         classes = [(spec, node_class(spec.package, spec.executable)) for spec in self.specs]
         for spec, cls in classes:
             overrides = [Parameter(key, value=value) for key, value in spec.params]
             kwargs = {'namespace': spec.namespace, 'parameter_overrides': overrides}
+            if spec.params_file:   # rcl matches its sections, as for a process
+                kwargs['cli_args'] = ['--ros-args', '--params-file', spec.params_file]
             if self.context is not None:
                 kwargs['context'] = self.context
             node = cls(**kwargs)
+            check_overrides(node, [spec.params_file] if spec.params_file else [])
             self.nodes[spec] = node
             self.executor.add_node(node)
 

@@ -28,7 +28,9 @@ from swarm_sim.core.scenario import load_scenario, MAX_DRONES
 from swarm_sim.core.world import world_arrays
 from swarm_sim.ros.codec import read_swarm_state, stamp_to_seconds
 from swarm_sim.ros.lifecycle import make_executor
+from swarm_sim.ros.live import DEFAULT_PORT
 from swarm_sim.tools.bringup import (
+    check_params_file,
     ComposedGraph,
     CONTROLLERS,
     parse_prefix,
@@ -96,7 +98,21 @@ def build_parser():
     parser.add_argument('--compose', action='store_true',
                         help='compose every node in this process instead of a process per node')
     parser.add_argument('--record', action='store_true',
-                        help='record every topic to an MCAP file in the run folder')
+                        help='record every topic to an MCAP file in the run folder (with the '
+                             'markers of --markers)')
+    parser.add_argument('--markers', action='store_true',
+                        help='publish /swarm/markers (visualization_msgs/MarkerArray, for RViz '
+                             "and Foxglove): drones, trails, goal, obstacles, and drone 0's "
+                             'perceived neighbours with their shield margins; on with --record '
+                             'and --foxglove')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=DEFAULT_PORT, default=None,
+                        metavar='PORT',
+                        help='serve every topic live over the Foxglove WebSocket protocol on '
+                             f'ws://localhost:PORT (default port {DEFAULT_PORT}); open Foxglove '
+                             'and connect to it (with --clock realtime to watch at 1x)')
+    parser.add_argument('--video', action='store_true',
+                        help='write an animated top-down view of the flight to flight.gif in '
+                             'the run folder')
     parser.add_argument('--timeout', type=float, default=600.0,
                         help='give up when the episode has not ended after this long [s wall]')
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
@@ -109,6 +125,11 @@ def build_parser():
                         help="process per node: start the nodes whose name matches GLOB under "
                              "COMMAND, e.g. '/drone[01]/*=ip netns exec host1' or "
                              "'/sim=taskset -c 0'; repeatable, the first match wins")
+    parser.add_argument('--params-file', metavar='FILE',
+                        help='ROS parameters file (/NODE: ros__parameters: layout, wildcards '
+                             'such as /**/pid; see config/params/) passed to every node; what '
+                             'the bring-up sets itself (scenario, drone count, clock, seed, '
+                             'rates, noise, model, filter, shield) wins over the file')
     parser.add_argument('--quiet', action='store_true', help='no live progress')
     return parser
 
@@ -137,8 +158,13 @@ def _check_args(args):
         raise UsageError(f'--duration {args.duration}: give a positive number of seconds')
     if args.seed is not None and args.seed < 0:
         raise UsageError(f'--seed {args.seed}: give a seed >= 0')
-    if args.record and args.transport == 'inproc':
-        raise UsageError('--record needs --transport ros (there are no topics in-process)')
+    for flag, given in (('--record', args.record), ('--markers', args.markers),
+                        ('--foxglove', args.foxglove is not None)):
+        if given and args.transport == 'inproc':
+            raise UsageError(f'{flag} needs --transport ros (there are no topics in-process)')
+    if args.foxglove is not None and not 1 <= args.foxglove <= 65535:
+        raise UsageError(f'--foxglove {args.foxglove}: give a TCP port between 1 and 65535')
+    args.markers = args.markers or args.record or args.foxglove is not None
     if args.record:   # before anything starts or is written: the run folder included
         from swarm_sim.ros.recorder import check_schemas, SchemaError
 
@@ -160,6 +186,13 @@ def _check_args(args):
         scenario = load_scenario(path, overrides)
     except (FileNotFoundError, ValueError) as error:
         raise UsageError(str(error)) from None
+    if args.params_file is not None:
+        if args.transport == 'inproc':
+            raise UsageError('--params-file applies to the ROS graph: drop --transport inproc')
+        try:
+            check_params_file(args.params_file, scenario, args.controller, args.markers)
+        except ValueError as error:
+            raise UsageError(f'--params-file: {error}') from None
     kind = CONTROLLERS[args.controller]
     model = args.model or kind.default_model
     try:
@@ -215,7 +248,7 @@ def run_inproc(args, scenario, model, policy, reward):
                'start_wait_s': 0.0, 'late_inputs': 0,
                'late_inputs_per_drone': [0] * scenario.n_drones,
                'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
-               'diagnostics': {},
+               'diagnostics': {}, 'contacts': result.contact_log,
                'missing_states': 0, 'completed': True}
     return summary, result.t, result.position, result.velocity
 
@@ -393,7 +426,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
     from rclpy.signals import SignalHandlerOptions
 
     specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
-                       scenario.seed, args.filter_sigma, args.shield, recording=args.record)
+                       scenario.seed, args.filter_sigma, args.shield, recording=args.record,
+                       markers=args.markers, params_file=args.params_file)
     # Ctrl-C and SIGTERM end the flight as a KeyboardInterrupt in this loop, not through
     # rclpy's handler: that shuts the context down under a spinning executor, which then
     # raises ExternalShutdownException or, inside its wait, a bare RuntimeError.
@@ -408,6 +442,19 @@ def run_ros(args, scenario_file, scenario, model, reward):
         from swarm_sim.ros.recorder import McapRecorder
 
         recorder = McapRecorder(node, Path(args.output) / 'recording.mcap')
+    live = None
+    if args.foxglove is not None:
+        from swarm_sim.ros.live import LiveServer
+
+        try:
+            live = LiveServer(node, args.foxglove)
+        except OSError as error:
+            if recorder is not None:
+                recorder.abort()
+            node.destroy_node()
+            rclpy.try_shutdown()
+            interrupted.restore()
+            raise UsageError(str(error)) from None
     os.environ['SWARM_EXECUTOR'] = args.executor   # the executor of every node process too
     if args.compose:
         graph = ComposedGraph(specs, executor)
@@ -428,6 +475,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
             graph.start() if args.compose else graph.start(heard_yet)
         except TimeoutError as error:
             failure = f'{error}; see its log in {Path(args.output) / "logs"}'
+        if live is not None:
+            progress.log(f'live: open Foxglove and connect to {live.url}', always=True)
         progress.log(f'{len(specs)} nodes {"composed in one process" if args.compose else "in "}'
                      f'{"" if args.compose else f"{len(specs)} processes"}; '
                      f'{scenario.n_drones} drones, {args.controller} ({model}), '
@@ -481,6 +530,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
         graph.stop()
         if recorder is not None:
             recorder.close()
+        if live is not None:
+            live.close()
         node.destroy_node()
         rclpy.try_shutdown()
         interrupted.restore()
@@ -496,6 +547,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
                'late_inputs_per_drone': supervisor.late_per_drone, 'node_deaths': deaths,
                'node_restarts': restarts, 'rejected_messages': supervisor.rejected,
                'diagnostics': dict(sorted(supervisor.diagnostics.items())),
+               'contacts': supervisor.metrics.contacts,
                'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
                                      .sum()),
                'completed': failure is None}
@@ -558,19 +610,29 @@ def main(argv=None):
         failure = None
     else:
         del policy  # each controller node loads its own
-        summary, t, position, velocity, failure = run_ros(args, scenario_file, scenario, model,
-                                                          reward)
+        try:
+            summary, t, position, velocity, failure = run_ros(args, scenario_file, scenario,
+                                                              model, reward)
+        except UsageError as error:
+            print(f'error: {error}', file=sys.stderr)
+            return 2
     title = (f'{scenario.name}: {scenario.n_drones} drones, {args.controller} ({model}), '
              f'noise {args.noise:g}, {summary["transport"]}')
     files = write_run_folder(args.output, summary, t, position, velocity,
                              world_arrays(scenario), title=title)
+    if args.video:
+        from swarm_sim.tools.video import write_video
+
+        files['video'] = write_video(Path(args.output) / 'flight.gif', t, position,
+                                     world_arrays(scenario), summary['contacts'], title=title)
     distances = summary['final_goal_distance_m']
     print(json.dumps({k: summary[k] for k in (
         'drones_at_goal', 'collisions', 'episode_reward', 'real_time_factor', 'late_inputs')}))
     print(f'{summary["drones_at_goal"]}/{scenario.n_drones} drones at the goal '
           f'(max distance {max(distances):.2f} m), {summary["collisions"]} collisions, reward '
           f'{summary["episode_reward"]:.1f}, {summary["real_time_factor"]:.1f}x real time; '
-          f'run folder {files["summary"].parent} (plot: {files["plot"]})')
+          f'run folder {files["summary"].parent} (plot: {files["plot"]}'
+          + (f', video: {files["video"]}' if 'video' in files else '') + ')')
     if failure:
         print(f'error: {failure}; the run folder holds what was recorded', file=sys.stderr)
         return 1

@@ -66,11 +66,15 @@ def test_record_without_the_ros_schemas_fails_before_starting_anything(tmp_path)
 
 def test_recorded_flight_reads_back_completely(tmp_path):
     out = tmp_path / 'rec'
-    result = _swarm_up(out, '--compose', '--record', '--duration', '2', '--drones', '3',
-                       '--controller', 'boids')
+    result = _swarm_up(out, '--compose', '--record', '--video', '--duration', '2', '--drones',
+                       '3', '--controller', 'boids')
     assert result.returncode == 0, result.stderr[-3000:]
     assert sorted(p.name for p in out.iterdir() if p.name.endswith(('.mcap', '.part'))) == \
         ['recording.mcap']
+    from PIL import Image
+
+    with Image.open(out / 'flight.gif') as video:   # --video: a frame per tick, 0..2 s
+        assert video.n_frames == 11
     summary, messages = _read_mcap(out / 'recording.mcap')
     assert summary is not None, 'no summary section: the file was not finished'
     assert summary.statistics.message_count == len(messages) > 0   # every message decoded
@@ -105,6 +109,41 @@ def test_recorded_flight_reads_back_completely(tmp_path):
     assert len(steps) >= n_states // 2, steps
     for k in steps:
         np.testing.assert_array_equal(recorded[k], states['position'][k])
+
+    # /swarm/markers (--record turns them on): one MarkerArray per controller tick, each drone's
+    # sphere where states.npz has it at that step and its arrow its velocity.
+    markers = [msg for topic, _, msg in messages if topic == '/swarm/markers']
+    assert len(markers) >= 5, len(markers)   # ticks at 0.0, 0.2, ... 2.0 s
+    for array in markers:
+        stamp = array.markers[0].header.stamp
+        k = round((stamp.sec + stamp.nanosec * 1e-9) * 40)
+        assert k % 8 == 0
+        by_ns = {}
+        for m in array.markers:
+            assert m.header.frame_id == 'world'
+            by_ns.setdefault(m.ns, {})[m.id] = m
+        assert sorted(by_ns['drones']) == [0, 1, 2]
+        for i, m in by_ns['drones'].items():
+            p = m.pose.position
+            np.testing.assert_array_equal([p.x, p.y, p.z], states['position'][k, i])
+            tail, head = by_ns['velocity'][i].points
+            np.testing.assert_allclose([head.x - tail.x, head.y - tail.y, head.z - tail.z],
+                                       states['velocity'][k, i], atol=1e-12)
+            assert by_ns['labels'][i].text == str(i)
+        assert set(by_ns) >= {'goal', 'goal_tolerance', 'trails', 'obstacles'}
+    # Drone 0's view comes once its relay's first observation arrived (a tick or so late).
+    assert sum(any(m.ns == 'perceived' for m in a.markers) for a in markers) >= len(markers) - 2
+
+    # The headless 3D view of a frame (docs/live.md's picture is drawn so).
+    from swarm_sim.tools import markers_view
+
+    picture = tmp_path / 'markers.png'
+    assert markers_view.main([str(out / 'recording.mcap'), '--time', '1.0',
+                              '--output', str(picture)]) == 0
+    with Image.open(picture) as image:
+        assert image.size == (880, 660)
+        colours = np.unique(np.asarray(image.convert('RGB')).reshape(-1, 3), axis=0)
+        assert len(colours) > 50   # drawn, not blank
 
 
 def _motor_publisher(ros_context, executor):
