@@ -74,6 +74,7 @@ class DaggerConfig:
     lr_final: float = 3e-5     # cosine from lr to lr_final over all rounds
     grad_clip: float = 1.0
     workers: int = 2           # processes flying episodes
+    ray: str = ''              # or a Ray cluster flying them: its HOST:PORT or auto ('': none)
     threads: int = 2           # torch threads for training
     device: str = 'cpu'
     seed: int = 0
@@ -305,7 +306,9 @@ def closed_loop_error(samples: list) -> float:
 def _fly_round(path, cfg: DaggerConfig, seeds: list, pool, bar=None):
     sigmas = cfg.noise_sigmas
     tasks = [(str(path), cfg, s, sigmas[k % len(sigmas)]) for k, s in enumerate(seeds)]
-    results = pool.imap_unordered(fly_and_label, tasks) if pool else map(fly_and_label, tasks)
+    # In the order of the seeds, whoever flies them: the same labels in the same order, so
+    # that training (its batches are drawn from that order) is reproducible.
+    results = pool.imap(fly_and_label, tasks) if pool else map(fly_and_label, tasks)
     samples, stats = [], []
     for part, st in results:
         samples.extend(part)
@@ -402,8 +405,12 @@ def dagger(cfg: DaggerConfig) -> dict:
 
     from tqdm import tqdm
 
-    pool = (multiprocessing.get_context('spawn').Pool(cfg.workers) if cfg.workers > 1
-            else None)
+    if cfg.ray:
+        from swarm_sim.tools.cluster import RayPool
+        pool = RayPool(cfg.ray)
+    else:
+        pool = (multiprocessing.get_context('spawn').Pool(cfg.workers) if cfg.workers > 1
+                else None)
     bar = tqdm(total=(cfg.rounds + 1) * cfg.episodes_per_round, unit='episode',
                desc='dagger', disable=not cfg.progress, file=sys.stderr, dynamic_ncols=True)
     try:
@@ -510,6 +517,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="label with the expert's command after the safety shield, so the "
                         'learner learns to keep its margins')
     p.add_argument('--workers', type=int, default=None, help='processes flying episodes')
+    p.add_argument('--ray', metavar='ADDRESS', default=None,
+                   help='fly the episodes on this running Ray cluster instead of --workers '
+                        'processes: HOST:PORT of its head (ray start --head prints it) or auto '
+                        '(the one started on this machine); see docs/cluster.md')
     p.add_argument('--threads', type=int, default=None, help='torch threads for training')
     p.add_argument('--seed', type=int, default=None)
     p.add_argument('--no-progress', dest='progress', action='store_false', default=None)
@@ -518,12 +529,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of ``ros2 run swarm_gnn_controller dagger``."""
+    from swarm_sim.tools.cluster import ClusterError
+
     args = vars(build_parser().parse_args(argv))
     yaml_path = args.pop('config')
     try:
         cfg = DaggerConfig.from_sources(yaml_path, args)
         report = dagger(cfg)
-    except (ValueError, OSError, CheckpointError) as exc:
+    except (ValueError, OSError, CheckpointError, ClusterError) as exc:
         print(f'dagger: {exc}', file=sys.stderr)
         return 1
     last = report['rounds'][-1]

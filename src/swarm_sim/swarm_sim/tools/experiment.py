@@ -18,7 +18,8 @@ Results go to ``trials.csv`` one row per trial as it finishes; a rerun with the 
 ``--output`` skips the trials already there (resumable), and a folder holding another
 experiment is refused. ``summary.json`` has means and 95 % confidence intervals (Student t) per
 controller and sigma (or N), or the generalization shares above, and the figures are PNGs.
-``--transport inproc`` (default) runs the cores without ROS on ``--workers`` processes;
+``--transport inproc`` (default) runs the cores without ROS on ``--workers`` processes, or with
+``--ray ADDRESS`` on a running Ray cluster (docs/cluster.md; the same rows either way);
 ``--transport ros`` starts the real graph (``swarm_up --compose``) for every trial.
 """
 
@@ -358,6 +359,12 @@ def _run_tasks(tasks, args, out_dir, *, fields, key, task_key, worker, worker_ar
         if args.transport == 'ros':
             for task in todo:
                 record(*run_ros(task))
+        elif args.ray and todo:
+            from swarm_sim.tools.cluster import RayPool
+
+            with RayPool(args.ray, _init_worker, (worker_arg,)) as pool:
+                for row, position in pool.imap(worker, todo):   # in the order of the tasks
+                    record(row, position)
         elif args.workers > 1 and len(todo) > 1:
             import multiprocessing
 
@@ -639,6 +646,11 @@ def build_parser():
                          help='inproc: cores without ROS (fast); ros: the real graph per trial')
     running.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                          help='parallel trials (inproc)')
+    running.add_argument('--ray', metavar='ADDRESS', default=None,
+                         help='run the inproc trials on this running Ray cluster instead of '
+                              '--workers processes: HOST:PORT of its head (ray start --head '
+                              'prints it) or auto (the one started on this machine); see '
+                              'docs/cluster.md')
     running.add_argument('--quiet', action='store_true', help='no progress bar')
     sweep = sub.add_parser('noise-sweep', parents=[common, running], help='thesis Figure 4.3',
                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -707,7 +719,18 @@ def _check_controllers(controllers):
             raise ValueError(f'controller {controller} ({model}): {error}') from None
 
 
+def _check_ray(args):
+    if args.ray is None:
+        return
+    if not args.ray.strip():
+        raise ValueError('--ray: give the address of a Ray cluster (HOST:PORT) or auto')
+    if args.transport == 'ros':
+        raise ValueError('--ray runs the inproc episodes on a Ray cluster; it does not go with '
+                         '--transport ros (drop one of them)')
+
+
 def _validate(args):
+    _check_ray(args)
     if args.trials < 1:
         raise ValueError(f'--trials {args.trials}: give at least 1')
     if args.workers < 1:
@@ -729,6 +752,7 @@ def _validate_generalization(args):
     from swarm_sim.core.procedural import SEED_RANGES
 
     size = SEED_RANGES[args.seeds][1]
+    _check_ray(args)
     if args.episodes < 1:
         raise ValueError(f'--episodes {args.episodes}: give at least 1')
     if not 0 <= args.offset < size:
@@ -748,7 +772,7 @@ def _validate_generalization(args):
     _check_controllers(args.controllers)
 
 
-_NOT_IDENTITY = ('workers', 'quiet', 'output', 'transport', 'failure_plots')
+_NOT_IDENTITY = ('workers', 'ray', 'quiet', 'output', 'transport', 'failure_plots')
 
 
 def _prepare_output(args, **identity):
@@ -767,9 +791,20 @@ def _usage_error(error):
 
 def main(argv=None):
     """Entry point; returns the exit status."""
+    from swarm_sim.tools.cluster import ClusterError
+
     args = build_parser().parse_args(argv)
-    if args.command == 'generalization':
-        return generalization(args)
+    try:
+        if args.command == 'generalization':
+            return generalization(args)
+        return scenario_experiment(args)
+    except ClusterError as error:   # --ray: no Ray, or no cluster at that address
+        print(f'error: {error}', file=sys.stderr)
+        return 1
+
+
+def scenario_experiment(args):
+    """Run ``experiment noise-sweep`` or ``scale`` (parsed ``args``); return the exit status."""
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.scenario import load_scenario
 
