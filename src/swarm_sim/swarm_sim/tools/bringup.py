@@ -111,7 +111,7 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     if markers:
         specs.append(NodeSpec('swarm_sim', 'markers_node', 'markers', '/swarm', (
             *rates, ('ctrl_hz', scenario.ctrl_hz), ('use_sim_time', True),
-            ('perceived_drone', 0), ('filter_sigma', float(filter_sigma)),
+            ('filter_sigma', float(filter_sigma)),
             ('safety_distance', SafetyParams().distance if shield else 0.0))))
     noise_params = tuple((name, getattr(noise, name)) for name in (
         'position_sigma', 'velocity_sigma', 'goal_sigma', 'obstacle_sigma', 'model', 'dropout',
