@@ -190,6 +190,28 @@ def check_rates(pid_hz, ctrl_hz):
 
 # -- parameters files (--ros-args --params-file FILE) ----------------------------------------
 
+
+def yaml_scalar(value):
+    """Return ``value`` as a YAML scalar that rcl and PyYAML both read back as that type.
+
+    For parameters files and for ``-p NAME:=VALUE`` (rcl parses that value as YAML too).
+    """
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        if 'e' in text and '.' not in text.split('e')[0]:   # 1e-06: a string to PyYAML
+            mantissa, exponent = text.split('e')
+            text = f'{mantissa}.0e{exponent}'
+        return text
+    if isinstance(value, str):
+        return "'" + value.replace("'", "''") + "'"
+    raise ValueError(f'no YAML scalar for {value!r} (a bool, int, float or string)')
+
+
+
 #: Parameters that rclpy declares on every node itself.
 RCLPY_PARAMS = ('use_sim_time', 'start_type_description_service')
 

@@ -18,6 +18,7 @@ import signal
 import subprocess
 import time
 
+from swarm_sim.ros.params import yaml_scalar
 from swarm_sim.tools.plugins import controllers, node_class
 
 
@@ -58,16 +59,8 @@ class NodeSpec:
         if self.params_file:   # first: rcl applies later arguments over earlier ones
             args += ['--params-file', self.params_file]
         for key, value in self.params:
-            args += ['-p', f'{key}:={_param_text(value)}']
+            args += ['-p', f'{key}:={yaml_scalar(value)}']
         return args
-
-
-def _param_text(value):
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
 def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,

@@ -18,6 +18,8 @@ from pathlib import Path
 import sys
 import textwrap
 
+from swarm_sim.ros.params import yaml_scalar
+
 
 #: Where the files live in the source tree (installed to share/swarm_sim/config/params).
 SOURCE_DIR = Path(__file__).resolve().parents[2] / 'config' / 'params'
@@ -39,23 +41,6 @@ def graph_nodes():
     return found
 
 
-def yaml_value(value):
-    """Return ``value`` as a YAML scalar that rcl and PyYAML both read back as that type."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        text = repr(value)
-        if 'e' in text and '.' not in text.split('e')[0]:   # 1e-06: a string to PyYAML
-            mantissa, exponent = text.split('e')
-            text = f'{mantissa}.0e{exponent}'
-        return text
-    if isinstance(value, str):
-        return "'" + value.replace("'", "''") + "'"
-    raise ValueError(f'no YAML scalar for the default {value!r}')
-
-
 def _comment(text, indent):
     return [f'{indent}# {line}' for line in textwrap.wrap(
         text, WIDTH - len(indent) - 2, break_on_hyphens=False)]
@@ -65,11 +50,11 @@ def _facts(param):
     kind = {bool: 'bool', int: 'int', float: 'float', str: 'string'}[type(param.default)]
     facts = [kind]
     if param.min is not None or param.max is not None:
-        low = '' if param.min is None else yaml_value(type(param.default)(param.min))
-        high = '' if param.max is None else yaml_value(type(param.default)(param.max))
+        low = '' if param.min is None else yaml_scalar(type(param.default)(param.min))
+        high = '' if param.max is None else yaml_scalar(type(param.default)(param.max))
         facts.append(f'range [{low}, {high}]')
     if param.choices:
-        facts.append('one of ' + ', '.join(yaml_value(c) for c in param.choices))
+        facts.append('one of ' + ', '.join(yaml_scalar(c) for c in param.choices))
     if not param.read_only:
         facts.append('settable at run time')
     return '; '.join(facts)
@@ -111,7 +96,7 @@ def render(spec, node_class):
     for param in node_class.PARAMS:
         lines += _comment(param.description, '    ')
         lines += _comment(_facts(param), '    ')
-        lines.append(f'    {param.name}: {yaml_value(param.default)}')
+        lines.append(f'    {param.name}: {yaml_scalar(param.default)}')
     return '\n'.join(lines) + '\n'
 
 

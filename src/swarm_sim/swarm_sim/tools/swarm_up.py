@@ -618,13 +618,13 @@ def main(argv=None):
             return 2
     title = (f'{scenario.name}: {scenario.n_drones} drones, {args.controller} ({model}), '
              f'noise {args.noise:g}, {summary["transport"]}')
-    files = write_run_folder(args.output, summary, t, position, velocity,
-                             world_arrays(scenario), title=title)
+    world = world_arrays(scenario)
+    files = write_run_folder(args.output, summary, t, position, velocity, world, title=title)
     if args.video:
         from swarm_sim.tools.video import write_video
 
-        files['video'] = write_video(Path(args.output) / 'flight.gif', t, position,
-                                     world_arrays(scenario), summary['contacts'], title=title)
+        files['video'] = write_video(Path(args.output) / 'flight.gif', t, position, world,
+                                     summary['contacts'], title=title)
     distances = summary['final_goal_distance_m']
     print(json.dumps({k: summary[k] for k in (
         'drones_at_goal', 'collisions', 'episode_reward', 'real_time_factor', 'late_inputs')}))
