@@ -7,10 +7,11 @@ dead simulator) changes with the machine's load in real time, one late tick at a
 script flies the same faulty flights (``tests/fault_flights.py``) ``--repeats`` times and keeps
 each figure's distribution:
 
-    python benchmarks/bench_faults.py --repeats 5 --json benchmarks/results/faults.json
+    python benchmarks/bench_faults.py --repeats 5 --json benchmarks/faults.json
     python benchmarks/bench_faults.py flood simulator --repeats 3 --hog 1   # a slow day
+    python benchmarks/bench_faults.py --table benchmarks/faults.json   # docs/reliability.md
 
-Faults: ``controller`` (real time, killed at 5 s and restarted), ``simulator`` (real time,
+Faults: ``controller`` (real time, killed at 3 s and restarted), ``simulator`` (real time,
 killed at 3 s), ``pid`` (real time, killed at 2 s), ``hang`` (lockstep, SIGSTOP at 1 s),
 ``flood`` (real time, 10,000 garbage messages/s on two drones' command topics).
 """
@@ -91,6 +92,32 @@ def summarise(fault, rows):
     return out
 
 
+def _range(entry, digits=0):
+    """``median (min-max)`` of a :func:`spread` entry."""
+    if entry is None:
+        return '-'
+    return f"{entry['median']:.{digits}f} ({entry['min']:.{digits}f}-{entry['max']:.{digits}f})"
+
+
+def table(results):
+    """Return the Markdown table of a results file (the figures docs/reliability.md quotes)."""
+    lines = ["| fault | flights | exit codes | contact-free | drones at the goal | the others' "
+             'farthest from the goal [m] | late inputs of the faulty drone | real-time factor |',
+             '|---|---|---|---|---|---|---|---|']
+    for fault, entry in results['faults'].items():
+        s, runs = entry['summary'], entry['runs']
+        codes = sorted({r['exit_code'] for r in runs})
+        faulty = FAULTY[fault][:1]
+        late = [r['late_inputs_per_drone'][faulty[0]] for r in runs] if faulty else []
+        late_text = (f'{statistics.median(late):.0f} ({min(late)}-{max(late)}) of '
+                     f"{round(runs[0]['sim_time_s'] * ff.PID_HZ)} steps" if late else '-')
+        lines.append(f"| {fault} | {s['flights']} | {', '.join(map(str, codes))} | "
+                     f"{s['contact_free']}/{s['flights']} | {_range(s['drones_at_goal'])} | "
+                     f"{_range(s['others_farthest_from_goal_m'], 2)} | {late_text} | "
+                     f"{_range(s['real_time_factor'], 2)} |")
+    return '\n'.join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -101,7 +128,12 @@ def main(argv=None):
     parser.add_argument('--hog', type=int, default=0,
                         help='busy processes beside the flights (a slow day)')
     parser.add_argument('--json', type=Path, help='write the results here')
+    parser.add_argument('--table', type=Path, metavar='JSON',
+                        help='print the Markdown table of a results file and exit')
     args = parser.parse_args(argv)
+    if args.table:
+        print(table(json.loads(args.table.read_text())))
+        return 0
     if args.repeats < 1:
         parser.error('--repeats must be at least 1')
     unknown = sorted(set(args.faults) - set(FAULTS))
@@ -122,12 +154,15 @@ def main(argv=None):
                 results['faults'][fault] = {'summary': summarise(fault, rows), 'runs': rows}
                 print(f'{fault}: {json.dumps(results["faults"][fault]["summary"])}',
                       flush=True)
+                if args.json:   # after each fault: an interrupted run keeps what it flew
+                    args.json.parent.mkdir(parents=True, exist_ok=True)
+                    partial = args.json.with_name(f'.{args.json.name}.part')
+                    partial.write_text(json.dumps(results, indent=2) + '\n')
+                    partial.replace(args.json)
     finally:
         for hog in hogs:
             hog.kill()
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2) + '\n')
+    print(table(results))
     return 0
 
 

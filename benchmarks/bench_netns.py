@@ -41,7 +41,7 @@ VARIANTS = {
 
 
 def fly(hosts, out, placement, lossy):
-    s, _ = fly_across(hosts, out, placement, lossy)
+    s, _ = fly_across(hosts, out, placement, lossy, clock='realtime')
     return {'drones_at_goal': s['drones_at_goal'], 'collisions': s['collisions'],
             'drone4_late_inputs': s['late_inputs_per_drone'][4],
             'drone4_final_distance_m': s['final_goal_distance_m'][4],

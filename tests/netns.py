@@ -209,14 +209,16 @@ class Hosts:
 LOSSY_LINKS_PROFILE = Path(__file__).resolve().parents[1] / 'config/fastdds/lossy_links.xml'
 
 
-def fly_across(hosts, out, placement, lossy_profile=False, duration=None, timeout=300):
-    """Fly the demo scenario in real time across ``hosts``; return (summary, positions).
+def fly_across(hosts, out, placement, lossy_profile=False, duration=None, timeout=300,
+               clock='lockstep'):
+    """Fly the demo scenario across ``hosts``; return (summary, positions).
 
     ``placement`` lists (glob, host): the nodes whose name matches run on that host (the first
     match wins); the others, with ``swarm_up``, on host 0. Discovery by multicast on the
     subnet, UDP only (shared memory would bypass the links); ``lossy_profile`` adds the Fast
-    DDS timing for lossy links; ``duration`` [s], the scenario's when None. Raises
-    RuntimeError with swarm_up's error when it fails.
+    DDS timing for lossy links; ``duration`` [s], the scenario's when None; ``clock``:
+    ``lockstep`` (every step waits for every drone's command, across the links too) or
+    ``realtime``. Raises RuntimeError with swarm_up's error when it fails.
     """
     import json
 
@@ -230,7 +232,7 @@ def fly_across(hosts, out, placement, lossy_profile=False, duration=None, timeou
     for glob, k in placement:
         prefixes += ['--prefix', f'{glob}={" ".join(hosts.exec_prefix(k))}']
     command = [*hosts.exec_prefix(0), shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up',
-               '--quiet', '--output', str(out), '--clock', 'realtime', '--controller', 'gnn',
+               '--quiet', '--output', str(out), '--clock', clock, '--controller', 'gnn',
                *prefixes, *(['--duration', str(duration)] if duration else [])]
     result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=timeout)
     if result.returncode:

@@ -10,6 +10,7 @@ from pathlib import Path
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 
@@ -173,6 +174,20 @@ def test_bad_input_is_one_line_and_starts_nothing(tmp_path, args, message):
     assert summary is None and not (out / 'logs').exists()
 
 
+def test_dry_run_prints_a_command_per_node_and_starts_and_writes_nothing(tmp_path):
+    out = tmp_path / 'run'
+    result, summary, _ = swarm_up(out, '--dry-run', '--drones', '3', '--prefix',
+                                  '/drone0/*=taskset -c 0', '--noise', '0.3', timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    head, *nodes = result.stdout.strip().splitlines()
+    assert head.startswith('deployment: 3 drones, ') and 'gnn (gnn_general_fast, shielded)' in head
+    assert len(nodes) == 2 + 3 * 3, nodes   # simulator, metrics; relay, controller, PID each
+    drone0 = [n for n in nodes if '__ns:=/drone0 ' in n]
+    assert len(drone0) == 3 and all(n.startswith('taskset -c 0 ') for n in drone0), drone0
+    assert any('/noise_relay' in n and 'position_sigma:=0.3' in n for n in drone0), drone0
+    assert not out.exists() and not pgrep('--ros-args -r __ns:=')
+
+
 def test_injected_noise_changes_only_that_drones_view(ros_context):
     """A relay's noise set at run time (through `inject`) changes its drone's view only."""
     import rclpy
@@ -289,9 +304,70 @@ def test_ctrl_c_stops_the_swarm_and_keeps_a_complete_run_folder(tmp_path, sig):
         round(summary['sim_time_s'] * 40) + 1
     from mcap.reader import make_reader
 
-    with open(out / 'recording.mcap', 'rb') as stream:   # complete: it has its summary
-        assert make_reader(stream).get_summary().statistics.message_count > 100
+    with open(out / 'recording' / 'recording_0.mcap', 'rb') as stream:   # complete: it has
+        assert make_reader(stream).get_summary().statistics.message_count > 100   # its summary
+    assert (out / 'recording' / 'metadata.yaml').exists()   # a rosbag2 bag
     assert not list(out.glob('.*.part'))
+
+
+#: swarm_up whose own rclpy shutdown never returns (rclpy has shutdown deadlocks of this kind;
+#: its node processes are ordinary), with the teardown deadline of argv[1] seconds.
+STUCK_SWARM_UP = '''
+import sys, threading, rclpy
+rclpy.try_shutdown = lambda *args, **kwargs: threading.Event().wait()
+from swarm_sim.ros import lifecycle
+lifecycle.TEARDOWN_DEADLINE_S = float(sys.argv[1])
+from swarm_sim.tools.swarm_up import main
+sys.exit(main(sys.argv[2:]))
+'''
+STUCK_FLIGHT = ['--quiet', '--drones', '1', '--duration', '1', '--controller', 'boids']
+
+
+def _assert_complete_run_folder(out, steps):
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['completed'] and summary['failure'] is None, summary
+    assert np.load(out / 'states.npz')['position'].shape == (steps, 1, 3)
+    assert (out / 'trajectory.png').stat().st_size > 0
+
+
+def test_blocked_teardown_exits_within_its_deadline_with_the_run_folder_written(tmp_path):
+    out = tmp_path / 'run'
+    result = subprocess.run([sys.executable, '-c', STUCK_SWARM_UP, '3', '--output', str(out),
+                             *STUCK_FLIGHT], capture_output=True, text=True, timeout=300)
+    exited = time.time()
+    assert result.returncode == 0, result.stderr[-3000:]
+    warnings = [line for line in result.stderr.splitlines() if line.startswith('warning:')]
+    assert warnings == [
+        'warning: rclpy shutdown did not finish within 3 s; going on without it'], \
+        result.stderr[-3000:]
+    _assert_complete_run_folder(out, 41)   # written before the teardown began
+    # From the results to the exit: the graph's stop (about a second), then the 3 s deadline.
+    assert exited - (out / 'summary.json').stat().st_mtime < 3.0 + 10.0
+    assert not pgrep('--ros-args -r __ns:='), 'node processes left behind'
+
+
+def test_sigterm_during_a_blocked_teardown_ends_swarm_up_and_its_nodes_in_seconds(tmp_path):
+    out = tmp_path / 'run'
+    process = subprocess.Popen([sys.executable, '-c', STUCK_SWARM_UP, '120', '--output',
+                                str(out), *STUCK_FLIGHT], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not (out / 'summary.json').exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (out / 'summary.json').exists(), 'no run folder'
+        process.send_signal(signal.SIGTERM)   # the teardown began: the graph is stopping
+        signalled = time.monotonic()
+        _, stderr = process.communicate(timeout=60)
+        took = time.monotonic() - signalled
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert took < 8.0, (took, stderr[-3000:])   # not the 120 s deadline
+    assert 'cut short by a signal; going on without it' in stderr, stderr[-3000:]
+    _assert_complete_run_folder(out, 41)
+    assert not pgrep('--ros-args -r __ns:='), 'node processes left behind'
 
 
 @pytest.mark.parametrize('args, shielded', [

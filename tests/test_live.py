@@ -138,7 +138,9 @@ def test_live_server_streams_markers_and_odometry_of_the_flight(tmp_path):
         # the truth, never on it, each inside a margin at least the shield's distance.
         view = np.array([[q.x, q.y] for q in by_ns['perceived'][0].points])
         assert view.shape == (2, 2)
-        truth = states['position'][k - 8:k + 1, 1:, :2]   # the view may be a tick old
+        # The view may be a tick old: compare with the truth of the last 8 steps, clipped at the
+        # episode start (a negative start would wrap round to the end and leave nothing).
+        truth = states['position'][max(0, k - 8):k + 1, 1:, :2]
         error = np.min(np.linalg.norm(truth - view[None], axis=2), axis=0)
         assert np.all(error < 1.5) and np.all(error > 0), error
         ring = np.array([[q.x, q.y] for q in by_ns['perceived_margin'][0].points])

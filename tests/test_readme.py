@@ -1,17 +1,20 @@
-"""The README's shell blocks, run as a user types them: each in a fresh shell set up by the
-README's own line (``source scripts/setup.bash``), from the checkout's root.
+"""The README's shell blocks, run as a user types them: each block in a fresh shell set up by
+the README's own line (``source scripts/setup.bash``), from the checkout's root.
 
 Commands keep their flags; a few get shorter runs through flags they already have (a 2 s
 episode, one trial, 16 demonstrations; see ``SHORTER``), and their outputs go to a temporary
-folder instead of ``results/``, ``data/`` and ``models/``. A block is, by the HTML comment
-before it:
+folder instead of ``results/``, ``data/`` and ``models/``. A ``swarm_up`` line whose flight
+another test flies (``FLOWN_ELSEWHERE``, with the test) is checked with ``--dry-run``: its
+arguments, scenario, model and installed nodes, and the graph it would start. A block is, by
+the HTML comment before it:
 
-- (none): one command a line (``\\`` continues it), one after the other, each in a new shell;
+- (none): one command a line (``\\`` continues it), one after the other, in one shell that
+  stops at the first failure;
 - ``<!-- readme-test: one script -->``: the whole block in one shell (background jobs, ``wait``);
 - ``<!-- readme-test: nodes that fly together -->``: long-running nodes, one shell each, all at
   once; the drone they make must take off and fly towards the goal;
-- ``<!-- readme-test: nodes -->``: long-running nodes, each started alone; each must come up and
-  stay up, without an error line, until stopped.
+- ``<!-- readme-test: nodes -->``: long-running nodes, each started alone; each must come up (be
+  seen in the graph) and stay up, without an error line, until stopped.
 
 The commands that cannot run here are in ``EXCLUDED``, with the reason.
 """
@@ -67,6 +70,32 @@ SHORTER = [
     (r'^ros2 run swarm_gnn_controller train\b', ['--curriculum', '1:1']),
 ]
 OUTPUT_FOLDERS = ('results/', 'data/', 'models/')
+#: swarm_up lines whose flight another test flies, as (pattern, the test that flies it): they
+#: run with --dry-run here (arguments, scenario, model, installed nodes, the planned graph).
+FLOWN_ELSEWHERE = [
+    (r'--drones 8 --model gnn_scaled\b',
+     'tests/test_experiments.py::test_ros_and_inproc_transports_agree (scale, gnn_scaled, ros)'),
+    (r'swarm_up --model gnn_noise\b',
+     'tests/test_experiments.py::test_ros_and_inproc_transports_agree (gnn_noise, ros)'),
+    (r'--no-shield\b', 'tests/test_graph.py::test_the_gnn_flies_shielded_by_default'),
+    (r'--controller boids\b',
+     'tests/test_graph.py::test_swarm_reaches_the_goal_without_collisions'),
+    (r'swarm_up --compose --record --output', 'src/swarm_sim/test/ros/test_recorder.py::'
+                                               'test_recorded_flight_reads_back_completely'),
+    (r'swarm_up --noise 0.8 --filter-sigma 0.8\b',
+     'tests/test_live.py (noise and filter) and tests/test_graph.py::'
+     'test_recommended_noisy_configuration_flies_a_noisy_episode_without_contact'),
+    (r'--model gnn_robust --noise 0.8 --filter-sigma 0.8\b', 'tests/test_graph.py::'
+     'test_recommended_noisy_configuration_flies_a_noisy_episode_without_contact'),
+    (r'--clock realtime --respawn\b',
+     'tests/test_faults.py::test_killed_controller_hovers_then_rejoins_when_restarted'),
+    (r'--dropout 0.5\b', 'tests/test_faults.py::'
+                         'test_relays_losing_half_the_observations_still_reach_the_goal'),
+    (r'--foxglove\b', 'tests/test_live.py::'
+                      'test_live_server_streams_markers_and_odometry_of_the_flight'),
+    (r'swarm_up --markers\b', 'src/swarm_sim/test/ros/test_recorder.py (--record turns the '
+                              'markers on and checks every array)'),
+]
 
 
 def readme_blocks(path=ROOT / 'README.md'):
@@ -87,13 +116,21 @@ def excluded(command):
     return next((why for start, why in EXCLUDED.items() if command.startswith(start)), None)
 
 
+def flown_elsewhere(command):
+    """Return the test that flies ``command``'s flight, or None."""
+    return next((test for pattern, test in FLOWN_ELSEWHERE if re.search(pattern, command)), None)
+
+
 def prepared(command, scratch):
-    """Return ``command`` with its outputs in ``scratch`` and its shorter-run flags."""
+    """Return ``command`` with its outputs in ``scratch`` and its shorter-run flags (or
+    ``--dry-run`` when another test flies its flight)."""
     tokens = shlex.split(command)
     tokens = [str(scratch / t) if t.startswith(OUTPUT_FOLDERS) else t for t in tokens]
     if tokens and tokens[-1] == '&':
         tokens.pop()
         return prepared(shlex.join(tokens), scratch) + ' &'
+    if flown_elsewhere(command):
+        return shlex.join([*tokens, '--dry-run'])
     for pattern, extra in SHORTER:
         if re.search(pattern, command):
             tokens += extra
@@ -134,10 +171,12 @@ def stop(process, timeout=20):
     return process.communicate()[0]
 
 
-class OdomProbe:
-    """Follow one drone's odometry (best effort: real-time state) from this process."""
+class Probe:
+    """A node of this process that follows one drone's odometry (best effort: real-time state)
+    and the nodes that report on ``/diagnostics`` (each node does, at 1 Hz, once it spins)."""
 
-    def __init__(self, topic):
+    def __init__(self, odom_topic='/drone0/odom'):
+        from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
@@ -145,16 +184,21 @@ class OdomProbe:
         from swarm_sim.ros import qos
 
         self.positions = []
+        self.reporting = set()   # fully qualified names of the nodes heard on /diagnostics
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self._node = rclpy.create_node('readme_probe', context=self._context)
-        self._node.create_subscription(Odometry, topic, self._on_odom, qos.SENSOR_STATE)
+        self._node.create_subscription(Odometry, odom_topic, self._on_odom, qos.SENSOR_STATE)
+        self._node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self._node)
 
     def _on_odom(self, msg):
         p = msg.pose.pose.position
         self.positions.append((p.x, p.y, p.z))
+
+    def _on_diagnostics(self, msg):
+        self.reporting.update(status.name for status in msg.status)
 
     def spin_until(self, condition, timeout_s):
         deadline = time.monotonic() + timeout_s
@@ -207,14 +251,25 @@ def test_readme_block_runs_as_written(kind, commands, tmp_path):
     if not commands:
         pytest.skip(f'nothing to run here: {skipped}')
     if kind == 'commands':
+        lines = []
         for command in commands:
             if command in _RAN and not command.startswith('mkdir '):   # folders: per block
                 print(f'ran above: {command}')
                 continue
             _RAN.add(command)
-            process = run_in_fresh_shell(prepared(command, tmp_path))
-            output = process.communicate(timeout=900)[0]
-            assert process.returncode == 0, f'{command}\n{output[-4000:]}'
+            if flown_elsewhere(command):
+                print(f'--dry-run: {command}: flown by {flown_elsewhere(command)}')
+            line = prepared(command, tmp_path)
+            lines += [f'echo {shlex.quote("$ " + line)}', line]
+        if not lines:
+            pytest.skip('every command ran in an earlier block')
+        script = '\n'.join(lines)
+        process = run_in_fresh_shell(f'set -e\n{script}')
+        output = process.communicate(timeout=900)[0]
+        assert process.returncode == 0, f'{script}\n{output[-4000:]}'
+        for command in commands:   # a dry run prints the graph: a line per node
+            if flown_elsewhere(command) and command in _RAN:
+                assert re.search(r'\d+ drones, ', output), output[-3000:]
     elif kind == 'one script':
         script = '\n'.join(prepared(c, tmp_path) for c in commands)
         process = run_in_fresh_shell(f'set -e\n{script}')
@@ -230,7 +285,7 @@ def test_readme_block_runs_as_written(kind, commands, tmp_path):
 def fly_together(commands):
     """Start every node at once; the drone must take off and fly towards the goal."""
     topic = next(f'{ns}/odom' for c in commands for ns in re.findall(r'__ns:=(\S+)', c))
-    probe = OdomProbe(topic)
+    probe = Probe(topic)
     processes = [run_in_fresh_shell(c) for c in commands]
     try:
         def flown():
@@ -255,14 +310,26 @@ def fly_together(commands):
     assert not errors, logs
 
 
-def comes_up_and_stays_up(command, seconds=15):
-    """Start a node alone: it must still run after ``seconds`` and log no error."""
+def comes_up_and_stays_up(command, timeout_s=120, stay_s=3.0):
+    """Start a node alone: it must come up (its first report on /diagnostics: constructed, its
+    model loaded, its executor spinning), still run ``stay_s`` later and log no error."""
+    ns = re.search(r'__ns:=(\S+)', command).group(1)
+    probe = Probe()
     process = run_in_fresh_shell(command)
     try:
-        time.sleep(seconds)
+        def up():
+            return process.poll() is not None or any(
+                name.startswith(f'{ns}/') for name in probe.reporting)
+
+        came_up = probe.spin_until(up, timeout_s) and process.poll() is None
+        if came_up:
+            probe.spin_until(lambda: process.poll() is not None, stay_s)
         alive = process.poll() is None
     finally:
         output = stop(process)
+        probe.close()
+    assert came_up, f'{command} never reported on /diagnostics ({process.returncode})\n' \
+                    f'{output[-3000:]}'
     assert alive, f'{command} exited with {process.returncode}\n{output[-3000:]}'
     errors = [line for line in output.splitlines() if '[ERROR]' in line or 'Traceback' in line]
     assert not errors, f'{command}\n{output[-3000:]}'

@@ -3,6 +3,8 @@
 import os
 import signal
 import sys
+import threading
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -16,6 +18,79 @@ from swarm_sim.ros.params import (
     read_params_file,
     ros_params_files,
 )
+
+
+#: How long one teardown step (an executor's shutdown, a node's destruction, rclpy's shutdown,
+#: a recorder's close) may take before the process goes on without it [s wall]. rclpy has known
+#: shutdown deadlocks (seen: rclpy.try_shutdown() waiting forever on a lock in
+#: Context._logging_fini after a 20-drone flight); each step normally takes milliseconds.
+TEARDOWN_DEADLINE_S = 10.0
+
+
+class Teardown:
+    """Runs teardown steps one after the other, each with a deadline.
+
+    A step runs in a daemon thread; one that has not returned after its deadline is left
+    behind with one warning line naming it (``warn``), and the rest go on. A step that raises is
+    reported the same way. Once a step blocked, the process cannot end normally (the blocked
+    thread holds rclpy's locks, and interpreter shutdown would wait on them): :meth:`exit`
+    then ends it with ``os._exit`` after flushing stdout and stderr. ``urgent()`` (a signal came)
+    shortens every later deadline to ``urgent_deadline_s``. ``deadline_s``: each step's, by
+    default :data:`TEARDOWN_DEADLINE_S`.
+    """
+
+    def __init__(self, deadline_s=None, warn=None, urgent=None, urgent_deadline_s=1.0):
+        self.deadline_s = float(TEARDOWN_DEADLINE_S if deadline_s is None else deadline_s)
+        self.urgent_deadline_s = float(urgent_deadline_s)
+        self.warn = warn or (lambda text: print(text, file=sys.stderr, flush=True))
+        self.urgent = urgent or (lambda: False)
+        self.blocked = []   # names of the steps that did not finish in time
+        self.failed = []    # (name, error) of the steps that raised
+
+    def run(self, name, call, deadline_s=None):
+        """Run ``call()`` as the step ``name``; return whether it finished in time."""
+        deadline_s = self.deadline_s if deadline_s is None else float(deadline_s)
+        errors = []
+
+        def target():
+            try:
+                call()
+            except BaseException as error:  # noqa: BLE001 - reported, never raised here
+                errors.append(error)
+
+        thread = threading.Thread(target=target, name=f'teardown: {name}', daemon=True)
+        thread.start()
+        start = time.monotonic()
+        end, cut = start + deadline_s, False
+        while thread.is_alive():
+            if self.urgent() and not cut:
+                cut = True
+                end = min(end, time.monotonic() + self.urgent_deadline_s)
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            thread.join(timeout=min(left, 0.1))
+        if thread.is_alive():
+            self.blocked.append(name)
+            waited = f'{time.monotonic() - start:.1f} s, cut short by a signal' if cut else \
+                f'{deadline_s:g} s'
+            self.warn(f'warning: {name} did not finish within {waited}; going on without it')
+            return False
+        if errors:
+            self.failed.append((name, errors[0]))
+            self.warn(f'warning: {name} failed: {errors[0]!r}')
+        return True
+
+    def exit(self, status):
+        """Return ``status``, or end the process with it now if a step blocked."""
+        if self.blocked:
+            for stream in (sys.stdout, sys.stderr):
+                try:
+                    stream.flush()
+                except (OSError, ValueError):
+                    pass
+            os._exit(status)
+        return status
 
 
 def run_node(node_class, args=None, prog=None):
@@ -54,6 +129,7 @@ def run_node(node_class, args=None, prog=None):
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
     node = executor = None
+    status = 0
     try:
         node = node_class()
         check_overrides(node, params_files)
@@ -63,17 +139,25 @@ def run_node(node_class, args=None, prog=None):
         while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)
     except ConfigError as error:
+        status = 2
         print(f'error: {error}', file=sys.stderr)
-        return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # Each step with a deadline: a node stuck in rclpy's shutdown still exits (a second
+        # SIGINT or SIGTERM shortens the deadlines to 1 s).
+        teardown = Teardown(urgent=lambda: len(stop) > 1)
         if executor is not None:
-            executor.shutdown()
+            teardown.run('executor shutdown', executor.shutdown)
         if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+            teardown.run('node destruction', node.destroy_node)
+        teardown.run('rclpy shutdown', rclpy.try_shutdown)
+        if teardown.blocked and sys.exc_info()[0] is not None:   # a crash: say it, then go
+            import traceback
+
+            traceback.print_exc()
+            teardown.exit(1)
+    return teardown.exit(status)
 
 
 def _rcl_message(error):

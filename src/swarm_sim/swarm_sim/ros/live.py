@@ -45,7 +45,7 @@ class LiveServer(GraphTap):
         return f'ws://{"localhost" if self.host in ("127.0.0.1", "::1") else self.host}:' \
                f'{self.port}'
 
-    def open_channel(self, topic, ros_type, definition):
+    def open_channel(self, topic, ros_type, definition, publishers=()):
         """Advertise ``topic`` to the clients, with its type's ``ros2msg`` schema."""
         fox = self._foxglove
         schema = fox.Schema(name=ros_type, encoding='ros2msg', data=definition.encode())

@@ -1,22 +1,28 @@
-"""Record every topic of the graph to an MCAP file (what rosbag2 writes; Foxglove reads it).
+"""Record every topic of the graph as a rosbag2 bag (``metadata.yaml`` and one MCAP file).
+
+The bag is laid out as ``ros2 bag record -s mcap`` lays it out: Foxglove, the ``mcap`` tools,
+``ros2 bag`` and the pure-Python ``rosbags`` reader open it.
 
 Serialized messages are written as they arrive (raw CDR, no deserialization), with the
 ``ros2msg`` schema of each type assembled from the ``.msg`` files of the ament index the way
-rosbag2 does (the files parsed by ``rosidl_adapter``; read back with ``mcap_ros2``, see the
-tests). Topics are discovered while the graph runs; each subscription mirrors the
-reliability and durability of the topic's publishers, so latched topics are recorded too.
+rosbag2 does (the files parsed by ``rosidl_adapter``; read back with ``mcap_ros2`` and
+``rosbags``, see the tests), named ``pkg/msg/Type`` as rosbag2 names them. Topics are
+discovered while the graph runs; each subscription mirrors the reliability and durability of
+the topic's publishers, so latched topics are recorded too, and the publishers' QoS profiles go
+into the channel's and the bag's metadata (rosbag2's ``offered_qos_profiles``).
 
 ``swarm_up --record`` calls :func:`check_schemas` before it starts a node, so an environment
 whose ament index lacks a package of :data:`GRAPH_MESSAGE_TYPES` fails at once, in one line;
 a type met at run time whose schema cannot be assembled is logged once and not recorded. The
-file is written under a temporary name beside its own and renamed once finished: the run folder
-holds a complete MCAP or none.
+bag is written under a temporary name beside its own and renamed once finished: the run folder
+holds a complete bag or none.
 """
 
 import contextlib
 import importlib
 import os
 from pathlib import Path
+import shutil
 import sys
 import time
 
@@ -195,8 +201,11 @@ class GraphTap:
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._scan()
 
-    def open_channel(self, topic, ros_type, definition):
-        """Return the channel ``topic``'s messages go to (passed back to :meth:`write`)."""
+    def open_channel(self, topic, ros_type, definition, publishers):
+        """Return the channel ``topic``'s messages go to (passed back to :meth:`write`).
+
+        ``publishers``: the topic's ``TopicEndpointInfo`` when it was found (their QoS).
+        """
         raise NotImplementedError
 
     def write(self, channel, data):
@@ -221,7 +230,8 @@ class GraphTap:
             except (LookupError, OSError, ValueError, ImportError, AttributeError) as error:
                 self._skip(topic, ros_type, error)   # SchemaError, or anything a type may raise
                 continue
-            channel = self.open_channel(topic, ros_type, self._definitions[ros_type])
+            channel = self.open_channel(topic, ros_type, self._definitions[ros_type],
+                                        publishers)
             self._channels[topic] = channel
             self._subscriptions.append(self.node.create_subscription(
                 msg_class, topic, lambda data, c=channel: self._take(c, data),
@@ -253,16 +263,19 @@ class GraphTap:
 
 
 class McapRecorder(GraphTap):
-    """Records every topic that appears to ``path`` (see :class:`GraphTap`).
+    """Records every topic that appears into the rosbag2 bag folder ``path``.
 
-    The file is written as ``.<name>.part`` in the same folder and renamed to ``path`` once
-    :meth:`close` finished it, so ``path`` is always a complete MCAP or absent. :meth:`close`
-    finishes what was recorded whatever ended the run (the episode's end, Ctrl-C, an exception
-    elsewhere): every message in it is whole. It deletes the partial file instead when writing
-    it failed (a full disk: what is on disk may end inside a record), as :meth:`abort` does. A
-    process killed outright leaves only the ``.part`` file; a ``path`` left by an earlier run is
-    deleted when recording starts. A topic whose type has no schema (see
-    :func:`message_definition`) is logged once per type and not recorded.
+    The bag holds ``path/<name>_0.mcap`` and ``path/metadata.yaml`` (see :class:`GraphTap`).
+
+    The bag is written as the folder ``.<name>.part`` beside ``path`` and renamed to ``path``
+    once :meth:`close` finished it (the MCAP's summary section, then ``metadata.yaml``), so
+    ``path`` is always a complete bag or absent. :meth:`close` finishes what was recorded
+    whatever ended the run (the episode's end, Ctrl-C, an exception elsewhere): every message
+    in it is whole. It deletes the partial folder instead when writing failed (a full disk:
+    what is on disk may end inside a record), as :meth:`abort` does. A process killed outright
+    leaves only the ``.part`` folder; a ``path`` left by an earlier run is deleted when
+    recording starts. A topic whose type has no schema (see :func:`message_definition`) is
+    logged once per type and not recorded.
     """
 
     def __init__(self, node, path, scan_period_s=0.5):
@@ -271,18 +284,29 @@ class McapRecorder(GraphTap):
         super().__init__(node, scan_period_s, label='recorder')
         self.path = Path(path)
         self.partial_path = self.path.with_name(f'.{self.path.name}.part')
+        self.mcap_name = f'{self.path.name}_0.mcap'   # as rosbag2 names a bag's first file
         self._schemas = {}
+        self._topics = {}      # channel id -> (topic, ros type, [QoS dict], type hash)
+        self._counts = {}      # channel id -> messages written
+        self._first_ns = self._last_ns = None
         self._failed = False   # a write to the file raised: it cannot be finished
-        self.kept = False      # close() gave the finished file its name
-        self._stream = open(self.partial_path, 'wb')
+        self.kept = False      # close() gave the finished bag its name
+        shutil.rmtree(self.partial_path, ignore_errors=True)   # a killed run's
+        self.partial_path.mkdir(parents=True)
+        self._stream = open(self.partial_path / self.mcap_name, 'wb')
         try:
-            self.path.unlink(missing_ok=True)   # an earlier run's: the folder holds this run's
+            _remove(self.path)   # an earlier run's: the folder holds this run's
             self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
             self._writing(self._writer.start, profile='ros2', library='swarm_sim recorder')
             self.start()
         except BaseException:
             self.abort()
             raise
+
+    @property
+    def mcap_path(self):
+        """The bag's MCAP file once :meth:`close` finished it."""
+        return self.path / self.mcap_name
 
     def __enter__(self):
         return self
@@ -298,25 +322,66 @@ class McapRecorder(GraphTap):
             self._failed = True
             raise
 
-    def open_channel(self, topic, ros_type, definition):
+    def open_channel(self, topic, ros_type, definition, publishers=()):
         """Register the topic's channel (and its type's schema, once) in the MCAP file."""
         if ros_type not in self._schemas:
             self._schemas[ros_type] = self._writing(
-                self._writer.register_schema, name=ros_type.replace('/msg/', '/'),
-                encoding='ros2msg', data=definition.encode())
-        return self._writing(self._writer.register_channel, topic=topic,
-                             message_encoding='cdr', schema_id=self._schemas[ros_type])
+                self._writer.register_schema, name=ros_type, encoding='ros2msg',
+                data=definition.encode())
+        profiles = [qos_dict(p.qos_profile) for p in publishers]
+        hashes = {str(h) for h in (getattr(p, 'topic_type_hash', None) for p in publishers)
+                  if h is not None}
+        type_hash = hashes.pop() if len(hashes) == 1 else ''
+        channel = self._writing(
+            self._writer.register_channel, topic=topic, message_encoding='cdr',
+            schema_id=self._schemas[ros_type],
+            metadata={'offered_qos_profiles': _yaml(profiles), 'topic_type_hash': type_hash})
+        self._topics[channel] = (topic, ros_type, profiles, type_hash)
+        self._counts[channel] = 0
+        return channel
 
     def write(self, channel, data):
         """Write one message, stamped with the wall time it arrived."""
         now = time.time_ns()
         self._writing(self._writer.add_message, channel_id=channel, log_time=now,
                       publish_time=now, data=bytes(data), sequence=self.count)
+        self._counts[channel] += 1
+        if self._first_ns is None:
+            self._first_ns = now
+        self._last_ns = now
+
+    def metadata(self):
+        """Return the bag's ``metadata.yaml`` content (rosbag2's format, version 9)."""
+        count = sum(self._counts.values())
+        start = self._first_ns or 0
+        duration = (self._last_ns - self._first_ns) if count else 0
+        return {'rosbag2_bagfile_information': {
+            'version': 9,
+            'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': count,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': topic, 'type': ros_type,
+                                    'serialization_format': 'cdr',
+                                    'offered_qos_profiles': profiles,
+                                    'type_description_hash': type_hash},
+                 'message_count': self._counts[channel]}
+                for channel, (topic, ros_type, profiles, type_hash) in self._topics.items()],
+            'compression_format': '',
+            'compression_mode': '',
+            'relative_file_paths': [self.mcap_name],
+            'files': [{'path': self.mcap_name,
+                       'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration}, 'message_count': count}],
+            'custom_data': {'recorded_by': 'swarm_sim recorder'},
+            'ros_distro': os.environ.get('ROS_DISTRO', 'jazzy'),
+        }}
 
     def close(self):
-        """Finish the file (the summary section makes it indexable) and rename it to ``path``.
+        """Finish the bag (the MCAP's summary section, then ``metadata.yaml``), name it ``path``.
 
-        After a failed write, or should finishing fail, the partial file is deleted instead
+        After a failed write, or should finishing fail, the partial folder is deleted instead
         (the latter raises); returns whether ``path`` holds the recording.
         """
         if self._done:
@@ -330,6 +395,7 @@ class McapRecorder(GraphTap):
         try:
             self._writer.finish()
             self._stream.close()
+            (self.partial_path / 'metadata.yaml').write_text(_yaml(self.metadata()))
             os.replace(self.partial_path, self.path)
         except BaseException:
             self._discard()
@@ -338,7 +404,7 @@ class McapRecorder(GraphTap):
         return True
 
     def abort(self):
-        """Stop recording and delete the partial file; ``path`` is left as it was."""
+        """Stop recording and delete the partial folder; ``path`` is left as it was."""
         if not self._done:
             self._stop()
         self._discard()
@@ -348,7 +414,41 @@ class McapRecorder(GraphTap):
             self._stream.close()
         except OSError:
             pass
-        self.partial_path.unlink(missing_ok=True)
+        shutil.rmtree(self.partial_path, ignore_errors=True)
+
+
+def _remove(path):
+    """Delete ``path``, a folder or a file, if it exists."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def _yaml(data):
+    import yaml
+
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=False)
+
+
+def _duration(duration):
+    nanoseconds = int(duration.nanoseconds)
+    return {'sec': nanoseconds // 1_000_000_000, 'nsec': nanoseconds % 1_000_000_000}
+
+
+def qos_dict(profile):
+    """Return an rclpy ``QoSProfile`` as rosbag2 writes one in ``offered_qos_profiles`` (v9)."""
+    return {
+        'history': profile.history.name.lower(),
+        'depth': int(profile.depth),
+        'reliability': profile.reliability.name.lower(),
+        'durability': profile.durability.name.lower(),
+        'deadline': _duration(profile.deadline),
+        'lifespan': _duration(profile.lifespan),
+        'liveliness': profile.liveliness.name.lower(),
+        'liveliness_lease_duration': _duration(profile.liveliness_lease_duration),
+        'avoid_ros_namespace_conventions': bool(profile.avoid_ros_namespace_conventions),
+    }
 
 
 def _message_class(ros_type):

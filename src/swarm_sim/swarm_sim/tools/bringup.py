@@ -301,6 +301,21 @@ class ProcessGraph:
                 process.wait(timeout=5.0)
 
 
+    def kill_all(self):
+        """SIGKILL every node's process group at once (a teardown that ran out of time)."""
+        for process in self.processes.values():
+            if process.poll() is None:
+                try:
+                    os.killpg(process.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+        for process in self.processes.values():
+            try:
+                process.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                pass
+
+
 class ComposedGraph:
     """Every node composed in this process, on the caller's executor."""
 

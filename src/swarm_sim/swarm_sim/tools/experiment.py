@@ -42,7 +42,12 @@ import numpy as np
 FIELDS = ('controller', 'model', 'sigma', 'n_drones', 'trial', 'seed', 'episode_reward',
           'collisions', 'collided', 'first_collision_time_s', 'drones_at_goal',
           'all_at_goal', 'mean_time_to_goal_s', 'centroid_goal_distance_m',
-          'max_goal_distance_m', 'wall_time_s')
+          'max_goal_distance_m', 'min_pair_distance_m', 'wall_time_s')
+#: Two drones touch when their centres come within twice the CF2X's collision radius (0.06 m,
+#: swarm_sim.core.cf2x); an episode whose closest pair came within NEAR_MISS_M was contact-free
+#: by less than 3 cm.
+CONTACT_M = 0.12
+NEAR_MISS_M = 0.15
 # Two-sided 95 % Student t quantiles by degrees of freedom (1..30); beyond, the normal 1.96.
 _T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
@@ -161,6 +166,7 @@ def trial_row(controller, model, sigma, n_drones, trial, seed, summary, final_po
         'mean_time_to_goal_s': float(np.mean(reached)) if reached else None,
         'centroid_goal_distance_m': float(centroid),
         'max_goal_distance_m': float(goal_distance.max()),
+        'min_pair_distance_m': summary.get('min_pair_distance_m'),
         'wall_time_s': summary['wall_time_s'],
     }
 
@@ -312,6 +318,29 @@ def _read_done(csv_path):
         return list(csv.DictReader(stream))
 
 
+def _upgrade_columns(csv_path, rows, fields):
+    """Rewrite ``csv_path`` (atomically) with the columns ``fields`` if it has others.
+
+    A folder an older version started (before a column was added) resumes: its rows keep their
+    values, a column they lack is left empty.
+    """
+    if not rows or list(rows[0]) == list(fields):
+        return
+    unknown = set(rows[0]) - set(fields)
+    if unknown:
+        raise ValueError(f'{csv_path} has columns this version does not write '
+                         f'({", ".join(sorted(unknown))}); give a new --output')
+    partial = csv_path.with_name(f'.{csv_path.name}.part')
+    with partial.open('w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=fields, restval='')
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(partial, csv_path)
+    for row in rows:
+        for name in fields:
+            row.setdefault(name, '')
+
+
 def _key(row):
     return (row['controller'], row['model'], f'{float(row["sigma"]):.6g}',
             int(row['n_drones']), int(row['trial']))
@@ -406,12 +435,16 @@ def aggregate(rows, group_by):
     for (controller, model, value), members in sorted(groups.items()):
         entry = {'controller': controller, 'model': model, group_by: value,
                  'trials': len(members)}
+        for m in members:   # 0/1: the closest pair of the trial came within NEAR_MISS_M
+            closest = _number(m.get('min_pair_distance_m'))
+            m['near_miss'] = '' if closest is None else int(closest < NEAR_MISS_M)
         for metric in ('episode_reward', 'collisions', 'collided', 'first_collision_time_s',
                        'drones_at_goal', 'all_at_goal', 'mean_time_to_goal_s',
-                       'centroid_goal_distance_m', 'max_goal_distance_m'):
+                       'centroid_goal_distance_m', 'max_goal_distance_m', 'near_miss'):
             values = [float(m[metric]) for m in members if m[metric] not in ('', 'None', None)]
             mean, ci = mean_ci(values)
             entry[metric] = {'mean': mean, 'ci95': ci, 'n': len(values)}
+        entry['closest_approach'] = closest_approach(members)
         out.append(entry)
     return out
 
@@ -488,10 +521,30 @@ def share(flags):
             'wilson95': list(wilson_interval(k, n))}
 
 
+def closest_approach(rows):
+    """Return the distribution of the episodes' closest approach of two drones [m].
+
+    ``min``, the 1st and 5th percentiles (linear interpolation) over the episodes of ``rows``
+    that have one (a single drone has none), and the share of episodes under
+    :data:`NEAR_MISS_M` with its Wilson interval: "contact-free" counts an episode whose pair
+    came within 1 mm of :data:`CONTACT_M` as a success, this says how many did.
+    """
+    values = np.array([v for v in (_number(r.get('min_pair_distance_m')) for r in rows)
+                       if v is not None])
+    if not len(values):
+        return {'n': 0, 'min_m': None, 'p1_m': None, 'p5_m': None,
+                'under_near_miss': share([])}
+    return {'n': int(len(values)), 'min_m': float(values.min()),
+            'p1_m': float(np.percentile(values, 1)), 'p5_m': float(np.percentile(values, 5)),
+            'near_miss_m': NEAR_MISS_M,
+            'under_near_miss': share(values < NEAR_MISS_M)}
+
+
 def _shares(members):
     return {'episodes': len(members),
             'contact_free': share(m['contact_free'] for m in members),
-            'all_at_goal': share(m['all_at_goal'] for m in members)}
+            'all_at_goal': share(m['all_at_goal'] for m in members),
+            'closest_approach': closest_approach(members)}
 
 
 def summarize_generalization(rows, controllers):
@@ -532,14 +585,39 @@ _SHARE_PANELS = (('contact_free', 'contact-free', 'tab:blue'),
                  ('all_at_goal', 'all drones at the goal', 'tab:green'))
 
 
-def plot_generalization(path, stats, title):
-    """Bars of the shares per controller, and the shares by obstacle count (Wilson CIs)."""
+def plot_closest_approach(ax, groups):
+    """Draw each group's episodes' closest approach as a cumulative share (``{label: [m]}``).
+
+    The contact distance and the near-miss line are marked: a curve that starts left of the
+    near-miss line has episodes that were contact-free by less than 3 cm.
+    """
+    for label, values in groups.items():
+        values = np.sort([v for v in values if v is not None])
+        if len(values):
+            ax.step(values, np.arange(1, len(values) + 1) / len(values), where='post',
+                    label=label)
+    ax.axvline(CONTACT_M, color='tab:red', lw=1.0, ls='--', label=f'contact, {CONTACT_M:g} m')
+    ax.axvline(NEAR_MISS_M, color='tab:orange', lw=1.0, ls=':',
+               label=f'near miss, {NEAR_MISS_M:g} m')
+    ax.set_xlim(0.0, 0.6)
+    ax.set_ylim(0.0, 1.02)
+    ax.set_xlabel("episode's closest approach of two drones [m]")
+    ax.set_ylabel('share of episodes at or below')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc='upper left')
+
+
+def plot_generalization(path, stats, title, rows=()):
+    """Plot the shares per controller, by obstacle count (Wilson CIs), and the closest approaches.
+
+    The third panel is the distribution of each controller's closest approaches (``rows``).
+    """
     import matplotlib
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    fig, (bars, lines) = plt.subplots(1, 2, figsize=(12.0, 4.4), dpi=110)
+    fig, (bars, lines, closest) = plt.subplots(1, 3, figsize=(17.0, 4.4), dpi=110)
     x = np.arange(len(stats))
     width = 0.38
     for j, (metric, name, color) in enumerate(_SHARE_PANELS):
@@ -568,6 +646,10 @@ def plot_generalization(path, stats, title):
     lines.set_ylim(0.0, 1.25)
     lines.grid(alpha=0.3)
     lines.legend(fontsize=7, loc='upper center', ncol=3)
+    plot_closest_approach(closest, {
+        s['label']: [_number(r['min_pair_distance_m']) for r in rows
+                     if (r['controller'], r['model']) == (s['controller'], s['model'])]
+        for s in stats})
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, format='png')
@@ -621,13 +703,20 @@ def _print_table(stats):
     def percent(entry):
         return '-' if entry['share'] is None else f'{100 * entry["share"]:.1f} %'
 
+    def metres(value):
+        return '-' if value is None else f'{value:.3f} m'
+
     width = max([len('controller')] + [len(s['label']) for s in stats])
-    print(f'{"controller":<{width}}  episodes  contact-free  all at goal  median time to goal')
+    print(f'{"controller":<{width}}  episodes  contact-free  all at goal  median time to goal'
+          f'  closest: min       p5  under {NEAR_MISS_M:g} m')
     for s in stats:
         median = s['time_to_goal_s']['median']
+        closest = s['closest_approach']
         print(f'{s["label"]:<{width}}  {s["episodes"]:>8}  {percent(s["contact_free"]):>12}  '
               f'{percent(s["all_at_goal"]):>11}  '
-              f'{"-" if median is None else f"{median:.1f} s":>19}')
+              f'{"-" if median is None else f"{median:.1f} s":>19}  '
+              f'{metres(closest["min_m"]):>12}  {metres(closest["p5_m"]):>7}  '
+              f'{percent(closest["under_near_miss"]):>12}')
 
 
 def build_parser():
@@ -775,12 +864,18 @@ def _validate_generalization(args):
 _NOT_IDENTITY = ('workers', 'ray', 'quiet', 'output', 'transport', 'failure_plots')
 
 
-def _prepare_output(args, **identity):
-    """Create the output folder; refuse one holding another experiment (ValueError)."""
+def _prepare_output(args, fields, **identity):
+    """Create the output folder; refuse one holding another experiment (ValueError).
+
+    A ``trials.csv`` of this experiment with other columns than ``fields`` (an older version's)
+    gets them (see :func:`_upgrade_columns`).
+    """
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     _experiment_identity(out_dir, {**{k: v for k, v in vars(args).items()
                                       if k not in _NOT_IDENTITY}, **identity})
+    csv_path = out_dir / 'trials.csv'
+    _upgrade_columns(csv_path, _read_done(csv_path), fields)
     return out_dir
 
 
@@ -812,7 +907,7 @@ def scenario_experiment(args):
         _validate(args)
         scenario_file = scenario_path(args.scenario)
         scenario = load_scenario(scenario_file)
-        out_dir = _prepare_output(args, scenario_text=Path(scenario_file).read_text())
+        out_dir = _prepare_output(args, FIELDS, scenario_text=Path(scenario_file).read_text())
     except (ValueError, FileNotFoundError, OSError) as error:
         return _usage_error(error)
     duration = args.duration
@@ -825,6 +920,7 @@ def scenario_experiment(args):
         plot_metric_lines(out_dir / 'noise_sweep.png', stats, 'sigma',
                           [('episode_reward', 'episode reward (Eq. 4.2, / N)'),
                            ('collided', 'trials with a collision'),
+                           ('near_miss', f'trials with a pair under {NEAR_MISS_M:g} m'),
                            ('mean_time_to_goal_s', 'mean time to goal [s]')],
                           'test noise sigma [m, m/s]',
                           f'{scenario.name}, {args.drones} drones, {args.trials} trials per '
@@ -841,6 +937,7 @@ def scenario_experiment(args):
         plot_metric_lines(out_dir / 'scale.png', stats, 'n_drones',
                           [('episode_reward', 'episode reward (Eq. 4.2, / N)'),
                            ('collisions', 'collisions per episode'),
+                           ('near_miss', f'trials with a pair under {NEAR_MISS_M:g} m'),
                            ('centroid_goal_distance_m', 'final centroid-goal distance [m]')],
                           'drones N', f'{scenario.name}, noise {args.sigma:g}, '
                           f'{args.trials} trials per point (95 % CI)')
@@ -867,7 +964,8 @@ def generalization(args):
         seeds = seed_range(args.seeds, args.episodes, args.offset)
         scenarios = json.dumps([procedural_scenario(s).to_dict() for s in seeds], sort_keys=True)
         out_dir = _prepare_output(
-            args, scenarios_digest=hashlib.sha256(scenarios.encode()).hexdigest())
+            args, GENERALIZATION_FIELDS,
+            scenarios_digest=hashlib.sha256(scenarios.encode()).hexdigest())
     except (ValueError, FileNotFoundError, OSError) as error:
         return _usage_error(error)
     tasks = [(c, m, args.sigma, k, seed, args.duration) for c, m in args.controllers
@@ -882,7 +980,7 @@ def generalization(args):
     title = (f'generalization: {args.episodes} procedural scenarios, {args.seeds} seeds '
              f'{seeds[0]}-{seeds[-1]}, noise sigma {args.sigma:g} (95 % Wilson CI)')
     figure = out_dir / 'generalization.png'
-    _atomic_write(figure, lambda tmp: plot_generalization(tmp, stats, title))
+    _atomic_write(figure, lambda tmp: plot_generalization(tmp, stats, title, rows))
     summary = {'experiment': args.command, 'transport': args.transport,
                'seeds': {'range': args.seeds, 'first': seeds[0], 'count': len(seeds),
                          'offset': args.offset},

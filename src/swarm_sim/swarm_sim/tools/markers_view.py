@@ -1,12 +1,13 @@
 """Draw one frame of a recording's ``/swarm/markers`` in 3D, headless, to a PNG.
 
 What Foxglove's (or RViz's) 3D panel shows of the markers, without either app: the
-``visualization_msgs/MarkerArray`` of ``swarm_up --record``'s ``recording.mcap`` is decoded
+``visualization_msgs/MarkerArray`` of ``swarm_up --record``'s ``recording/`` bag (or any MCAP
+file) is decoded
 with its recorded schema and drawn with matplotlib, marker type by marker type (spheres,
 cylinders, arrows, line strips and lists with their per-vertex colours, sphere lists, text).
 The camera looks from the south-west and above, as the 3D panel's default does.
 
-    ros2 run swarm_sim markers_view results/run/recording.mcap --time 12 --output m.png
+    ros2 run swarm_sim markers_view results/run/recording --time 12 --output m.png
 """
 
 import argparse
@@ -19,11 +20,24 @@ import numpy as np
 SPHERE, CYLINDER, ARROW, LINE_STRIP, LINE_LIST, SPHERE_LIST, TEXT = 2, 3, 0, 4, 5, 7, 9
 
 
+def mcap_file(path):
+    """Return the MCAP file of ``path``: the file itself, or the one of a rosbag2 bag folder."""
+    path = Path(path)
+    if not path.is_dir():
+        return path
+    files = sorted(path.glob('*.mcap'))
+    if len(files) != 1:
+        raise FileNotFoundError(f'{path} is a folder with {len(files)} MCAP files, not a bag '
+                                'of one (give the .mcap file itself)')
+    return files[0]
+
+
 def read_frames(path, topic='/swarm/markers'):
-    """Return ``[(sim time [s], MarkerArray), ...]`` of ``topic`` in the MCAP at ``path``."""
+    """Return ``[(sim time [s], MarkerArray), ...]`` of ``topic`` in an MCAP file or a bag."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
+    path = mcap_file(path)
     frames = []
     with open(path, 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
@@ -119,7 +133,8 @@ def build_parser():
         description='Draw one frame of the /swarm/markers of a recording (swarm_up --record) '
                     'in 3D to a PNG, as the 3D panel of Foxglove or RViz shows them.',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument('recording', help='an MCAP file of swarm_up --record')
+    parser.add_argument('recording',
+                        help='the recording/ bag of swarm_up --record, or an MCAP file')
     parser.add_argument('--time', type=float, default=None,
                         help='sim time of the frame [s]; default the last frame')
     parser.add_argument('--output', default='markers.png', help='PNG to write')

@@ -4,8 +4,8 @@ Starts the simulator, the metrics node and, per drone, a noise relay, a controll
 either one process per node (as on real drones) or composed in this process (``--compose``);
 shows live progress; ends at the episode's end, on Ctrl-C, or when the simulator dies; always
 stops every process it started; and writes the run folder (summary.json, states.npz,
-trajectory.png, and with ``--record`` an MCAP of every topic). ``--transport inproc`` flies the
-same episode with the same cores and no ROS.
+trajectory.png, and with ``--record`` a rosbag2 bag of every topic, recording/). ``--transport
+inproc`` flies the same episode with the same cores and no ROS.
 """
 
 import argparse
@@ -27,7 +27,7 @@ from swarm_sim.core.reward import EpisodeMetrics, RewardParams
 from swarm_sim.core.scenario import load_scenario, MAX_DRONES
 from swarm_sim.core.world import world_arrays
 from swarm_sim.ros.codec import read_swarm_state, stamp_to_seconds
-from swarm_sim.ros.lifecycle import make_executor
+from swarm_sim.ros.lifecycle import make_executor, Teardown
 from swarm_sim.ros.live import DEFAULT_PORT
 from swarm_sim.tools.bringup import (
     check_params_file,
@@ -98,8 +98,8 @@ def build_parser():
     parser.add_argument('--compose', action='store_true',
                         help='compose every node in this process instead of a process per node')
     parser.add_argument('--record', action='store_true',
-                        help='record every topic to an MCAP file in the run folder (with the '
-                             'markers of --markers)')
+                        help='record every topic as a rosbag2 bag (MCAP storage) in the run '
+                             "folder's recording/ (with the markers of --markers)")
     parser.add_argument('--markers', action='store_true',
                         help='publish /swarm/markers (visualization_msgs/MarkerArray, for RViz '
                              "and Foxglove): drones, trails, goal, obstacles, and drone 0's "
@@ -131,6 +131,10 @@ def build_parser():
                              'the bring-up sets itself (scenario, drone count, clock, seed, '
                              'rates, noise, model, filter, shield) wins over the file')
     parser.add_argument('--quiet', action='store_true', help='no live progress')
+    parser.add_argument('--dry-run', action='store_true',
+                        help='check the arguments, the scenario, the model and the installed '
+                             'nodes, print the graph that would fly (a command line per node), '
+                             'and exit: start nothing, write nothing')
     return parser
 
 
@@ -199,11 +203,40 @@ def _check_args(args):
         policy = policy_factory(args.controller)(model)
     except Exception as error:  # noqa: BLE001 - each policy has its own error types
         raise UsageError(f'--model {model}: {error}') from None
-    try:
-        prepare_output_dir(args.output)
-    except OSError as error:
-        raise UsageError(str(error)) from None
+    if not args.dry_run:
+        try:
+            prepare_output_dir(args.output)
+        except OSError as error:
+            raise UsageError(str(error)) from None
     return path, scenario, model, policy
+
+
+def dry_run(args, scenario_file, scenario, model):
+    """Print what the run would start, a line per node; raise UsageError if one is missing."""
+    import shlex
+
+    from swarm_sim.tools.bringup import executable_path
+
+    shield = 'shielded' if args.shield else 'unshielded'
+    print(f'{scenario.name}: {scenario.n_drones} drones, {scenario.duration_s:g} s '
+          f'{scenario.clock}, {args.controller} ({model}, {shield}), noise {args.noise:g}, '
+          f'filter sigma {args.filter_sigma:g}; run folder {args.output}')
+    if args.transport == 'inproc':
+        print('inproc: every drone in this process, no ROS graph')
+        return
+    specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
+                       scenario.seed, args.filter_sigma, args.shield, recording=args.record,
+                       markers=args.markers, params_file=args.params_file)
+    graph = ProcessGraph(specs, Path(args.output) / 'logs', args.prefixes)
+    for spec in specs:
+        try:
+            executable_path(spec.package, spec.executable)
+        except FileNotFoundError as error:
+            raise UsageError(f'{spec.label}: {error}') from None
+        if args.compose:
+            print(f'composed: {spec.label} ({spec.package} {spec.executable})')
+        else:
+            print(shlex.join(graph.command(spec)))
 
 
 def _summary_base(args, scenario, model, transport):
@@ -249,7 +282,7 @@ def run_inproc(args, scenario, model, policy, reward):
                'late_inputs_per_drone': [0] * scenario.n_drones,
                'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
                'diagnostics': {}, 'contacts': result.contact_log,
-               'missing_states': 0, 'completed': True}
+               'missing_states': 0, 'completed': True, 'failure': None}
     return summary, result.t, result.position, result.velocity
 
 
@@ -393,11 +426,17 @@ class _Interrupted:
 
     def __init__(self):
         self.signal = None
+        self.count = 0   # signals so far
         self._previous = {sig: signal.signal(sig, self._on_signal)
                           for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def _on_signal(self, signum, frame):
         self.signal = signum
+        self.count += 1
+
+    def since(self, count):
+        """Return a callable: whether a signal came after the first ``count`` ones."""
+        return lambda: self.count > count
 
     def __bool__(self):
         return self.signal is not None
@@ -420,7 +459,16 @@ def _wait_until_silence_reported(executor, supervisor, labels, grace_s=SIM_DEATH
 
 
 def run_ros(args, scenario_file, scenario, model, reward):
-    """Fly the episode through the ROS graph; return (summary, t, position, velocity, ok)."""
+    """Fly the episode through the ROS graph, write the run folder, tear down; return the status.
+
+    Results first: the run folder (summary, states, plot, video) is written, atomically, as
+    soon as the flight ended, however it ended (the episode's end, the simulator's death, a
+    timeout, Ctrl-C or SIGTERM: ``completed: false`` and the ``failure``), before any step of
+    the teardown, which can block. Each teardown step (the graph, the recorder, the live
+    server, the node, rclpy) then has a deadline (:class:`swarm_sim.ros.lifecycle.Teardown`):
+    past it swarm_up says which step blocked and exits anyway, after it killed every process it
+    started; a signal during the teardown cuts every deadline to 1 s.
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
@@ -441,7 +489,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     if args.record:
         from swarm_sim.ros.recorder import McapRecorder
 
-        recorder = McapRecorder(node, Path(args.output) / 'recording.mcap')
+        recorder = McapRecorder(node, Path(args.output) / 'recording')
     live = None
     if args.foxglove is not None:
         from swarm_sim.ros.live import LiveServer
@@ -460,7 +508,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
         graph = ComposedGraph(specs, executor)
     else:
         graph = ProcessGraph(specs, Path(args.output) / 'logs', args.prefixes)
-    deaths, restarts, failure = [], [], None
+    deaths, restarts, failure, crash = [], [], None, None
     progress = _Progress(scenario, quiet=args.quiet)
     started = time.monotonic()
 
@@ -524,17 +572,41 @@ def run_ros(args, scenario_file, scenario, model, reward):
     except (KeyboardInterrupt, ExternalShutdownException):
         failure = ('interrupted (SIGTERM)' if interrupted.signal == signal.SIGTERM else
                    'interrupted (Ctrl-C)')
-    finally:
-        ended = time.monotonic()
-        progress.close()
-        graph.stop()
+    except Exception as error:   # a bug: the flight so far is still written, then re-raised
+        crash = error
+        failure = f'swarm_up failed: {error!r}'
+    ended = time.monotonic()
+    progress.close()
+    status = 1
+    teardown = Teardown(urgent=interrupted.since(interrupted.count))
+    try:
+        status = report(args, scenario, model,
+                        *_ros_results(args, scenario, model, supervisor, deaths, restarts,
+                                      failure, started, ended), failure)
+    finally:   # whatever happened above: no process of the graph is left behind
+        # ProcessGraph.stop: SIGINT, 5 s, SIGTERM, 2 s, SIGKILL, 2 s; then kill what is left.
+        if not teardown.run('graph stop', graph.stop, deadline_s=15.0) and \
+                hasattr(graph, 'kill_all'):
+            graph.kill_all()
         if recorder is not None:
-            recorder.close()
+            teardown.run('recorder close', recorder.close)
         if live is not None:
-            live.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+            teardown.run('live server close', live.close)
+        teardown.run('node destruction', node.destroy_node)
+        teardown.run('rclpy shutdown', rclpy.try_shutdown)
         interrupted.restore()
+    if crash is not None:
+        if teardown.blocked:
+            import traceback
+
+            traceback.print_exception(crash)
+            teardown.exit(1)
+        raise crash
+    return teardown.exit(status)
+
+
+def _ros_results(args, scenario, model, supervisor, deaths, restarts, failure, started, ended):
+    """Return (summary, t, position, velocity) of the flight the bring-up's node recorded."""
     k = supervisor.last_step
     wall = ended - (supervisor.first_state_wall or started)
     sim_time = max(k, 0) / scenario.pid_hz
@@ -550,9 +622,9 @@ def run_ros(args, scenario_file, scenario, model, reward):
                'contacts': supervisor.metrics.contacts,
                'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
                                      .sum()),
-               'completed': failure is None}
+               'completed': failure is None, 'failure': failure}
     t = np.arange(k + 1) / scenario.pid_hz
-    return summary, t, supervisor.position[:k + 1], supervisor.velocity[:k + 1], failure
+    return summary, t, supervisor.position[:k + 1], supervisor.velocity[:k + 1]
 
 
 class _Progress:
@@ -605,17 +677,26 @@ def main(argv=None):
     except (UsageError, ValueError, OSError) as error:
         print(f'error: {error}', file=sys.stderr)
         return 2
-    if args.transport == 'inproc':
-        summary, t, position, velocity = run_inproc(args, scenario, model, policy, reward)
-        failure = None
-    else:
-        del policy  # each controller node loads its own
+    if args.dry_run:
         try:
-            summary, t, position, velocity, failure = run_ros(args, scenario_file, scenario,
-                                                              model, reward)
+            dry_run(args, scenario_file, scenario, model)
         except UsageError as error:
             print(f'error: {error}', file=sys.stderr)
             return 2
+        return 0
+    if args.transport == 'inproc':
+        return report(args, scenario, model,
+                      *run_inproc(args, scenario, model, policy, reward))
+    del policy  # each controller node loads its own
+    try:
+        return run_ros(args, scenario_file, scenario, model, reward)
+    except UsageError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 2
+
+
+def report(args, scenario, model, summary, t, position, velocity, failure=None):
+    """Write the run folder (and the video), print the outcome; return the exit status."""
     title = (f'{scenario.name}: {scenario.n_drones} drones, {args.controller} ({model}), '
              f'noise {args.noise:g}, {summary["transport"]}')
     world = world_arrays(scenario)

@@ -161,19 +161,48 @@ def test_generalization_writes_resumes_and_refuses_bad_input(tmp_path, capsys):
 
 
 def test_summary_breakdowns_table_and_figure(tmp_path, capsys):
-    stats = experiment.summarize_generalization([
+    rows = [
         {'controller': 'boids', 'model': 'default', 'contact_free': '1', 'all_at_goal': '1',
-         'time_to_goal_s': '7.5', 'n_obstacles': '0', 'n_drones': '4'},
+         'time_to_goal_s': '7.5', 'n_obstacles': '0', 'n_drones': '4',
+         'min_pair_distance_m': '0.14'},
         {'controller': 'boids', 'model': 'default', 'contact_free': '0', 'all_at_goal': '0',
-         'time_to_goal_s': '', 'n_obstacles': '3', 'n_drones': '12'},
-    ], [('boids', 'default')])
+         'time_to_goal_s': '', 'n_obstacles': '3', 'n_drones': '12',
+         'min_pair_distance_m': '0.05'},
+    ]
+    stats = experiment.summarize_generalization(rows, [('boids', 'default')])
     assert stats[0]['contact_free']['share'] == 0.5
     assert stats[0]['by_obstacles']['3']['contact_free']['share'] == 0.0
     assert stats[0]['by_obstacles']['1']['contact_free']['share'] is None
     assert stats[0]['time_to_goal_s']['median'] == 7.5
+    closest = stats[0]['closest_approach']   # both under 0.15 m; the contact one is the min
+    assert closest['min_m'] == 0.05 and closest['under_near_miss']['successes'] == 2
     assert math.isfinite(stats[0]['time_to_goal_s']['mean'])
     experiment._print_table(stats)
     line = capsys.readouterr().out.splitlines()[1]
     assert line.split()[:4] == ['boids', '2', '50.0', '%']
-    experiment.plot_generalization(tmp_path / 'g.png', stats, 'title')
+    assert '0.050 m' in line and line.endswith('100.0 %')   # the closest, and both < 0.15 m
+    experiment.plot_generalization(tmp_path / 'g.png', stats, 'title', rows)
     assert (tmp_path / 'g.png').stat().st_size > 10_000
+
+
+def test_closest_approach_reports_the_tail_and_the_near_misses():
+    # 100 episodes: closest approaches 0.10, 0.11, ..., 1.09 m (one had a contact, 0.10 m).
+    rows = [{'min_pair_distance_m': f'{0.10 + 0.01 * k:.2f}'} for k in range(100)]
+    rows.append({'min_pair_distance_m': ''})   # one drone: no pair, not counted
+    closest = experiment.closest_approach(rows)
+    assert closest['n'] == 100 and closest['min_m'] == 0.10
+    assert math.isclose(closest['p1_m'], 0.1099, abs_tol=1e-9)   # linear interpolation
+    assert math.isclose(closest['p5_m'], 0.1495, abs_tol=1e-9)
+    assert closest['under_near_miss']['successes'] == 5          # 0.10 .. 0.14
+    assert experiment.closest_approach([])['min_m'] is None
+
+
+def test_an_older_trials_file_gets_the_new_columns_and_keeps_its_rows(tmp_path):
+    path = tmp_path / 'trials.csv'
+    path.write_text('controller,seed\nboids,3\n')
+    rows = experiment._read_done(path)
+    experiment._upgrade_columns(path, rows, ('controller', 'seed', 'min_pair_distance_m'))
+    assert path.read_text().splitlines() == ['controller,seed,min_pair_distance_m', 'boids,3,']
+    path.write_text('controller,colour\nboids,red\n')
+    with pytest.raises(ValueError, match='colour'):
+        experiment._upgrade_columns(path, experiment._read_done(path), ('controller',))

@@ -1,4 +1,9 @@
-"""The MCAP recorder of ``swarm_up --record``: schemas checked first, a complete file or none."""
+"""The recorder of ``swarm_up --record``: schemas checked first, a complete rosbag2 bag or none.
+
+The bag is read back three ways: with the ``mcap`` reader and its ROS 2 decoder (what Foxglove
+does), with ``rosbags`` (the pure-Python rosbag2 reader, as a user's analysis script would), and
+through ``markers_view``.
+"""
 
 import os
 from pathlib import Path
@@ -32,11 +37,12 @@ def _without_ros_prefixes(environ):
     return dict(environ, AMENT_PREFIX_PATH=os.pathsep.join(kept))
 
 
-def _read_mcap(path):
-    """Return (summary, [(topic, schema name, decoded message), ...]) of a complete MCAP."""
+def _read_mcap(bag):
+    """Return (summary, [(topic, schema name, decoded message), ...]) of a complete bag's MCAP."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
+    path, = Path(bag).glob('*.mcap')
     with open(path, 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
@@ -60,7 +66,7 @@ def test_record_without_the_ros_schemas_fails_before_starting_anything(tmp_path)
     assert re.search(r'packages [^;]*\brcl_interfaces\b[^;]* are not on AMENT_PREFIX_PATH',
                      lines[0]), lines
     assert 'source scripts/setup.bash' in lines[0], lines   # and what to do about it
-    # Nothing written: not the run folder, so no recording.mcap nor a partial one either.
+    # Nothing written: not the run folder, so no recording/ nor a partial one either.
     assert not out.exists(), sorted(p.name for p in out.iterdir())
 
 
@@ -69,13 +75,14 @@ def test_recorded_flight_reads_back_completely(tmp_path):
     result = _swarm_up(out, '--compose', '--record', '--video', '--duration', '2', '--drones',
                        '3', '--controller', 'boids')
     assert result.returncode == 0, result.stderr[-3000:]
-    assert sorted(p.name for p in out.iterdir() if p.name.endswith(('.mcap', '.part'))) == \
-        ['recording.mcap']
+    assert sorted(p.name for p in out.iterdir() if 'record' in p.name) == ['recording']
+    assert sorted(p.name for p in (out / 'recording').iterdir()) == \
+        ['metadata.yaml', 'recording_0.mcap']   # as `ros2 bag record -s mcap -o recording`
     from PIL import Image
 
     with Image.open(out / 'flight.gif') as video:   # --video: a frame per tick, 0..2 s
         assert video.n_frames == 11
-    summary, messages = _read_mcap(out / 'recording.mcap')
+    summary, messages = _read_mcap(out / 'recording')
     assert summary is not None, 'no summary section: the file was not finished'
     assert summary.statistics.message_count == len(messages) > 0   # every message decoded
     per_channel = {summary.channels[c].topic: n
@@ -86,7 +93,8 @@ def test_recorded_flight_reads_back_completely(tmp_path):
     assert all(per_channel[t] == sum(1 for m in messages if m[0] == t) for t in topics)
     # Every type the graph carried is one swarm_up checks before it starts (recorder.py).
     schemas = {name for _, name, _ in messages}
-    assert schemas <= {t.replace('/msg/', '/') for t in GRAPH_MESSAGE_TYPES}, schemas
+    assert schemas <= set(GRAPH_MESSAGE_TYPES), schemas   # rosbag2's names: pkg/msg/Type
+    _check_with_rosbags(out / 'recording', per_channel)
 
     # /swarm/states against states.npz: the recorder subscribes once it discovers the topic,
     # so it may miss the first steps (composed, step 0 is often answered before its scan);
@@ -138,12 +146,38 @@ def test_recorded_flight_reads_back_completely(tmp_path):
     from swarm_sim.tools import markers_view
 
     picture = tmp_path / 'markers.png'
-    assert markers_view.main([str(out / 'recording.mcap'), '--time', '1.0',
+    assert markers_view.main([str(out / 'recording'), '--time', '1.0',
                               '--output', str(picture)]) == 0
     with Image.open(picture) as image:
         assert image.size == (880, 660)
         colours = np.unique(np.asarray(image.convert('RGB')).reshape(-1, 3), axis=0)
         assert len(colours) > 50   # drawn, not blank
+
+
+def _check_with_rosbags(bag, per_channel):
+    """Open ``bag`` with rosbags as an analysis script would: topics, types, counts, messages."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)   # swarm_msgs come from the bag's schemas
+    with AnyReader([bag], default_typestore=typestore) as reader:
+        topics = {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
+        assert reader.message_count == sum(per_channel.values())
+        # metadata.yaml's counts (a channel without a message is in neither MCAP statistics)
+        assert {t: n for t, (_, n) in topics.items() if n} == per_channel
+        assert topics['/swarm/states'][0] == 'swarm_msgs/msg/SwarmState'
+        assert topics['/drone0/odom'][0] == 'nav_msgs/msg/Odometry'
+        latched = next(c for c in reader.connections if c.topic == '/swarm/world')
+        assert latched.ext.offered_qos_profiles[0].durability.name == 'TRANSIENT_LOCAL'
+        decoded = {}
+        for connection, _, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            decoded.setdefault(connection.topic, []).append(msg)
+        assert sum(map(len, decoded.values())) == reader.message_count
+    world = decoded['/swarm/world'][-1]
+    assert (world.goal.x, world.goal.y) == (3.0, 3.0), world.goal   # the deployment scenario
+    steps = [m.step for m in decoded['/swarm/states']]
+    assert steps[-1] == 80 and len(decoded['/drone2/motor_rpm']) > 40
 
 
 def _motor_publisher(ros_context, executor):
@@ -156,12 +190,13 @@ def test_recording_gets_its_name_only_once_finished(ros_context, executor, tmp_p
     node = rclpy.create_node('recorder', context=ros_context)
     executor.add_node(node)
     probe, publisher = _motor_publisher(ros_context, executor)
-    path = tmp_path / 'recording.mcap'
-    path.write_bytes(b'an earlier run')
+    path = tmp_path / 'recording'
+    path.mkdir()
+    (path / 'recording_0.mcap').write_bytes(b'an earlier run')
     recorder = McapRecorder(node, path, scan_period_s=0.1)
     assert not path.exists()   # the earlier run's is gone; this one's is not finished yet
-    assert recorder.partial_path == tmp_path / '.recording.mcap.part'
-    assert recorder.partial_path.exists()
+    assert recorder.partial_path == tmp_path / '.recording.part'
+    assert (recorder.partial_path / 'recording_0.mcap').exists()
 
     def published():
         publisher.publish(MotorCommand(step=1, drone_id=0))
@@ -171,6 +206,7 @@ def test_recording_gets_its_name_only_once_finished(ros_context, executor, tmp_p
     assert not path.exists()
     assert recorder.close() is True
     assert path.exists() and not recorder.partial_path.exists()
+    assert (path / 'metadata.yaml').exists() and recorder.mcap_path.exists()
     summary, messages = _read_mcap(path)
     assert summary.statistics.message_count == len(messages) >= 3
     assert any(topic == '/test/motor_rpm' and msg.drone_id == 0 for topic, _, msg in messages)
@@ -181,19 +217,19 @@ def test_recording_gets_its_name_only_once_finished(ros_context, executor, tmp_p
 def test_recording_after_an_error_elsewhere_is_finished_and_kept(ros_context, tmp_path):
     # Ctrl-C reaches swarm_up as rclpy's ExternalShutdownException: what was recorded stays.
     node = rclpy.create_node('recorder', context=ros_context)
-    path = tmp_path / 'recording.mcap'
+    path = tmp_path / 'recording'
     with pytest.raises(RuntimeError), McapRecorder(node, path):
         raise RuntimeError('the flight failed')
     summary, _ = _read_mcap(path)
     assert summary is not None
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['recording.mcap']
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['recording']
 
 
 def test_recorder_that_failed_to_write_leaves_no_recording(ros_context, executor, tmp_path):
     node = rclpy.create_node('recorder', context=ros_context)
     executor.add_node(node)
     probe, publisher = _motor_publisher(ros_context, executor)
-    path = tmp_path / 'recording.mcap'
+    path = tmp_path / 'recording'
     recorder = McapRecorder(node, path, scan_period_s=0.1)
 
     def disk_full(**kwargs):
@@ -208,13 +244,13 @@ def test_recorder_that_failed_to_write_leaves_no_recording(ros_context, executor
     with pytest.raises(OSError, match='No space'):
         spin_until(executor, published, timeout_s=30.0)
     kept = recorder.close()
-    assert list(tmp_path.iterdir()) == []   # neither recording.mcap nor the partial file
+    assert list(tmp_path.iterdir()) == []   # neither recording/ nor the partial folder
     assert kept is False
 
 
 def test_aborted_recording_leaves_nothing(ros_context, tmp_path):
     node = rclpy.create_node('recorder', context=ros_context)
-    recorder = McapRecorder(node, tmp_path / 'recording.mcap')
+    recorder = McapRecorder(node, tmp_path / 'recording')
     recorder.abort()
     assert list(tmp_path.iterdir()) == []
     assert recorder.close() is False
@@ -244,7 +280,7 @@ def test_type_without_schema_at_run_time_is_logged_once_and_skipped(ros_context,
 
     monkeypatch.setattr(node, 'get_logger', Logger)
     probe, publisher = _motor_publisher(ros_context, executor)
-    path = tmp_path / 'recording.mcap'
+    path = tmp_path / 'recording'
     recorder = McapRecorder(node, path, scan_period_s=0.05)
 
     def published():
