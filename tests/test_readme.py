@@ -251,12 +251,13 @@ def test_readme_block_runs_as_written(kind, commands, tmp_path):
     if not commands:
         pytest.skip(f'nothing to run here: {skipped}')
     if kind == 'commands':
-        lines = []
+        lines, dry_runs = [], 0
         for command in commands:
             if command in _RAN and not command.startswith('mkdir '):   # folders: per block
                 print(f'ran above: {command}')
                 continue
             _RAN.add(command)
+            dry_runs += bool(flown_elsewhere(command))
             if flown_elsewhere(command):
                 print(f'--dry-run: {command}: flown by {flown_elsewhere(command)}')
             line = prepared(command, tmp_path)
@@ -267,9 +268,8 @@ def test_readme_block_runs_as_written(kind, commands, tmp_path):
         process = run_in_fresh_shell(f'set -e\n{script}')
         output = process.communicate(timeout=900)[0]
         assert process.returncode == 0, f'{script}\n{output[-4000:]}'
-        for command in commands:   # a dry run prints the graph: a line per node
-            if flown_elsewhere(command) and command in _RAN:
-                assert re.search(r'\d+ drones, ', output), output[-3000:]
+        # Each dry run printed what it would fly (then its graph, a line per node).
+        assert len(re.findall(r'^\S+: \d+ drones, ', output, re.M)) == dry_runs, output[-3000:]
     elif kind == 'one script':
         script = '\n'.join(prepared(c, tmp_path) for c in commands)
         process = run_in_fresh_shell(f'set -e\n{script}')

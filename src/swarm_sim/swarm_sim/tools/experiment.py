@@ -604,7 +604,7 @@ def plot_closest_approach(ax, groups):
     ax.set_xlabel("episode's closest approach of two drones [m]")
     ax.set_ylabel('share of episodes at or below')
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc='upper left')
+    ax.legend(fontsize=7, loc='lower right')
 
 
 def plot_generalization(path, stats, title, rows=()):
