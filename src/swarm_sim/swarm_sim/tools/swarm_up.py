@@ -668,6 +668,15 @@ class _Progress:
 
 def main(argv=None):
     """Entry point of ``ros2 run swarm_sim swarm_up``; returns the exit status."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:   # Ctrl-C before the flight's handlers (loading the model)
+        print('error: interrupted (Ctrl-C) before the flight started; nothing was started',
+              file=sys.stderr)
+        return 130
+
+
+def _main(argv):
     args = build_parser().parse_args(argv)
     if args.shield is None:   # the GNN flies shielded, as gnn_general_fast was benchmarked
         args.shield = args.controller == 'gnn'
