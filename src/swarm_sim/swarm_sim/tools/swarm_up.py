@@ -211,11 +211,16 @@ def _check_args(args):
     return path, scenario, model, policy
 
 
+def _plan(args, scenario_file, scenario, model):
+    """Return the NodeSpecs of the graph this command line flies."""
+    return plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
+                      scenario.seed, args.filter_sigma, args.shield, recording=args.record,
+                      markers=args.markers, params_file=args.params_file)
+
+
 def dry_run(args, scenario_file, scenario, model):
     """Print what the run would start, a line per node; raise UsageError if one is missing."""
     import shlex
-
-    from swarm_sim.tools.bringup import executable_path
 
     shield = 'shielded' if args.shield else 'unshielded'
     print(f'{scenario.name}: {scenario.n_drones} drones, {scenario.duration_s:g} s '
@@ -224,19 +229,15 @@ def dry_run(args, scenario_file, scenario, model):
     if args.transport == 'inproc':
         print('inproc: every drone in this process, no ROS graph')
         return
-    specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
-                       scenario.seed, args.filter_sigma, args.shield, recording=args.record,
-                       markers=args.markers, params_file=args.params_file)
+    specs = _plan(args, scenario_file, scenario, model)
     graph = ProcessGraph(specs, Path(args.output) / 'logs', args.prefixes)
     for spec in specs:
-        try:
-            executable_path(spec.package, spec.executable)
+        try:   # graph.command resolves the executable as ros2 run does
+            line = graph.command(spec)
         except FileNotFoundError as error:
             raise UsageError(f'{spec.label}: {error}') from None
-        if args.compose:
-            print(f'composed: {spec.label} ({spec.package} {spec.executable})')
-        else:
-            print(shlex.join(graph.command(spec)))
+        print(f'composed: {spec.label} ({spec.package} {spec.executable})' if args.compose
+              else shlex.join(line))
 
 
 def _summary_base(args, scenario, model, transport):
@@ -473,9 +474,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    specs = plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
-                       scenario.seed, args.filter_sigma, args.shield, recording=args.record,
-                       markers=args.markers, params_file=args.params_file)
+    specs = _plan(args, scenario_file, scenario, model)
     # Ctrl-C and SIGTERM end the flight as a KeyboardInterrupt in this loop, not through
     # rclpy's handler: that shuts the context down under a spinning executor, which then
     # raises ExternalShutdownException or, inside its wait, a bare RuntimeError.
