@@ -30,11 +30,15 @@ def test_killed_controller_hovers_then_rejoins_when_restarted(tmp_path, sim_cloc
     # as before 2026-12-18, found drone 4 there already, with nowhere left to fly).
     flight = ff.killed_controller_restarted(tmp_path / 'run', sim_clock, kill_at_s=3.0)
     summary = flight.summary
-    assert flight.code == 0, flight.stderr
+    # Drone 4 flew on its PID's failsafe until the new controller took over: reported, exit 1.
+    assert flight.code == 1, flight.stderr
+    assert "flew on its PID's failsafe, without its controller (4: " in flight.stderr
+    assert summary['failsafe_s_per_drone'][:4] == [0.0] * 4
+    assert summary['first_uncontrolled_s_per_drone'][4] >= 3.0
     assert [d['node'] for d in summary['node_deaths']] == ['/drone4/controller'], flight.stderr
     assert [r['node'] for r in summary['node_restarts']] == ['/drone4/controller']
     assert 'restarted /drone4/controller' in flight.stderr
-    assert summary['completed'] and summary['missing_states'] == 0
+    assert summary['sim_time_s'] == 20.0 and summary['missing_states'] == 0
     # The death is dated by the simulator's clock, not before the kill.
     died_s = summary['node_deaths'][0]['sim_time_s']
     assert 3.0 <= died_s <= flight.extra['killed_at_sim_s'] + 2.0, summary['node_deaths']
@@ -78,7 +82,9 @@ def test_relays_losing_half_the_observations_still_reach_the_goal(tmp_path):
 def test_dead_pid_in_real_time_is_late_and_the_others_fly_on(tmp_path, sim_clock):
     flight = ff.dead_pid_realtime(tmp_path / 'run', sim_clock, kill_at_s=2.0)
     summary = flight.summary
-    assert flight.code == 0, flight.stderr
+    # Drone 2 fell with stopped rotors: reported, exit 1.
+    assert flight.code == 1 and 'flew with stopped rotors, without its PID (' in flight.stderr
+    assert summary['rotors_stopped_s_per_drone'][2] > 5.0
     assert [d['node'] for d in summary['node_deaths']] == ['/drone2/pid'], flight.stderr
     died_s = summary['node_deaths'][0]['sim_time_s']
     assert 2.0 <= died_s <= flight.extra['killed_at_sim_s'] + 2.0, summary['node_deaths']
@@ -108,7 +114,10 @@ def test_hung_pid_in_lockstep_costs_one_timeout_and_the_others_fly_on(tmp_path, 
     # view; without FLAG_ALIVE it is out of the swarm.
     flight = ff.hung_pid_lockstep(tmp_path / 'run', sim_clock, hang_at_s=1.0)
     summary = flight.summary
-    assert flight.code == 0, flight.stderr
+    # Drone 2 fell with stopped rotors: reported, exit 1, and only drone 2.
+    assert flight.code == 1 and 'flew with stopped rotors, without its PID (2: ' in flight.stderr
+    stopped = summary['rotors_stopped_s_per_drone']
+    assert stopped[2] > 5.0 and stopped[:2] + stopped[3:] == [0.0] * 4, stopped
     # One timeout on drone 2, then the simulator stops waiting for it (not one per step) ...
     timeouts = flight.logs(r'sent no motor command .* not waiting for them')
     assert len(timeouts['sim']) == 1 and timeouts['sim'][0][1].count('[2]') == 1, timeouts
@@ -132,7 +141,11 @@ def test_flood_of_garbage_commands_is_rejected_and_nothing_crashes(tmp_path, sim
     """
     flight = ff.flood(tmp_path / 'run', sim_clock)
     summary = flight.summary
-    assert flight.code == 0 and not summary['node_deaths'], flight.stderr   # nothing crashed
+    assert not summary['node_deaths'], flight.stderr   # nothing crashed
+    # A drone whose good commands the flood crowded out past its timeouts flew on a failsafe:
+    # then, and only then, the run says so and exits 1.
+    assert flight.code == (0 if summary['failure'] is None else 1), flight.stderr
+    assert summary['failure'] is None or ' flew ' in summary['failure'], summary['failure']
     floods = flight.extra['floods']
     assert all(f['code'] == 0 for f in floods), floods
     rejected = flight.extra['rejected']

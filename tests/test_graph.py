@@ -138,9 +138,15 @@ def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
             if process.poll() is None:
                 process.kill()
     assert killed_by < 6.0, f'the kill landed at {killed_by:.2f} s of sim time, not 3 s'
-    assert process.returncode == 0, stderr
     assert 'node /drone4/controller died' in stderr
     summary = json.loads((out / 'summary.json').read_text())
+    # The episode ran to its end, but drone 4 flew on its PID's failsafe: the run fails loudly
+    # (exit 1, one line), naming the drone and for how long, and no other drone.
+    assert process.returncode == 1, stderr
+    assert "1 drone(s) flew on its PID's failsafe, without its controller (4: " in stderr, stderr
+    assert not summary['completed'] and summary['sim_time_s'] == 12.0
+    failsafe = summary['failsafe_s_per_drone']
+    assert failsafe[:4] == [0.0] * 4 and failsafe[4] > 5.0, failsafe
     states = np.load(out / 'states.npz')['position']
     assert [d['node'] for d in summary['node_deaths']] == ['/drone4/controller']
     # The death is dated by the simulator's clock: not before the kill (CI once saw 0.0 s, the

@@ -40,6 +40,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MotorCommand.msg"
   "msg/SwarmEvent.msg"
   "msg/SwarmMetrics.msg"
+  "msg/NodeReady.msg"
   "srv/ResetEpisode.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )

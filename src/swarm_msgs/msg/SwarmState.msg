@@ -5,6 +5,8 @@
 uint8 FLAG_ALIVE = 1      # the drone flies: its rotors are commanded (no motor timeout)
 uint8 FLAG_COLLIDED = 2   # the drone has touched another drone, an obstacle or the ground
 uint8 FLAG_AT_GOAL = 4    # the drone is within the goal tolerance
+uint8 FLAG_FAILSAFE = 8   # its rotors follow its PID's failsafe (hold position), not a controller
+uint8 FLAG_LATE_SETPOINT = 16  # its rotors follow an earlier control period's setpoint
 
 std_msgs/Header header    # stamp: sim time of the state [s]; frame_id: world (ENU)
 uint64 step               # PID step index of this state (the lockstep key)

@@ -38,9 +38,17 @@
     # progress [s wall]
     # float; range [0.01, 60.0]
     resend_s: 0.2
-    # wait at most this long for every drone's PID to connect before step 0 [s wall]
-    # float; range [0.0, 600.0]
-    startup_timeout_s: 30.0
+    # wait at most this long for every drone's flight stack to be ready before step 0 (ready_roles
+    # on /swarm/ready, each PID connected) [s wall]; past it the episode starts anyway and the
+    # drones not ready fly on their PIDs' failsafe (FLAG_FAILSAFE in the states); -1: 30 s + 3 s
+    # per drone
+    # float; range [-1.0, 3600.0]
+    startup_timeout_s: -1.0
+    # comma-separated roles of each drone's flight stack that step 0 waits for
+    # (swarm_msgs/NodeReady on /swarm/ready; some of relay, controller, pid); empty: none, only
+    # each PID's motor_rpm publisher
+    # string
+    ready_roles: 'relay,controller,pid'
     # start-up: wait until each /drone<i>/odom has this many subscribers
     # int; range [0, 100]
     min_odom_subscribers: 1

@@ -58,6 +58,7 @@ class MotorCommandValues:
     step: int
     drone_id: int
     rpm: tuple   # 4 floats [rpm], as sent (the simulator checks and clips them)
+    source: int = 0   # what they follow: MotorCommand.SOURCE_* (0: the controller's setpoint)
 
 
 def check_ids(state, n):

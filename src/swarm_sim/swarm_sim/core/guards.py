@@ -47,6 +47,11 @@ class SetpointGuard:
         if self.setpoint is None or stamp_ns >= self.setpoint[0]:
             self.setpoint = (int(stamp_ns), clip_speed(velocity, self.max_speed))
 
+    @property
+    def holding(self):
+        """Whether the last target was the failsafe's (hold position), not a setpoint."""
+        return self.hold is not None
+
     def target(self, stamp_ns, position_xy):
         """Return the horizontal velocity target (2,) [m/s] for the state at ``stamp_ns``."""
         if self.setpoint is not None and \

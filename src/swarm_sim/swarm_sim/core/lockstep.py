@@ -13,6 +13,8 @@ pass numbers, so every timeout is tested without rclpy and without sleeping.
 - :class:`CommandWait`: a PID node's wait on a controller tick for that tick's ``cmd_vel``, and
   whether its controller is up, gone, or not discovered yet.
 - :class:`SilenceWatch`: every node's watchdog on its input from the simulator.
+- :class:`ReadyRoster`: which nodes of the drones' flight stacks said they are ready, and which
+  the start of the episode still waits for.
 """
 
 import numpy as np
@@ -261,3 +263,65 @@ class SilenceWatch:
     def silent_for(self, now):
         """Return how long the input has been silent [s] (0 while it is not)."""
         return now - self.last if self.silent else 0.0
+
+
+#: The roles of a drone's flight stack that announce themselves on /swarm/ready.
+FLIGHT_STACK = ('relay', 'controller', 'pid')
+
+
+class ReadyRoster:
+    """The start-up handshake: which of ``n`` drones' ``roles`` said they are ready, and when.
+
+    ``roles``: the roles waited for, a subset of :data:`FLIGHT_STACK`. An announcement names its
+    role and drone; one that is not expected (another role, a drone id out of range) is kept
+    apart in ``unexpected`` and waited for by no one. Times are the caller's [s].
+    """
+
+    def __init__(self, n, roles=FLIGHT_STACK):
+        unknown = set(roles) - set(FLIGHT_STACK)
+        if unknown:
+            raise ValueError(f'unknown roles {sorted(unknown)}: give some of {FLIGHT_STACK}')
+        self.n = int(n)
+        self.roles = tuple(roles)
+        self.ready_at = {}      # (role, drone) -> [s] when its announcement came
+        self.setup_s = {}       # (role, drone) -> the node's own start-up time [s]
+        self.unexpected = []    # (role, drone) announced but not waited for
+
+    def announce(self, role, drone, now, setup_s=float('nan')):
+        """Note that ``role`` of ``drone`` is ready at ``now``; return whether it was expected.
+
+        A repeated announcement (a restarted node) keeps the first time.
+        """
+        key = (str(role), int(drone))
+        if key[0] not in self.roles or not 0 <= key[1] < self.n:
+            if key not in self.unexpected:
+                self.unexpected.append(key)
+            return False
+        self.ready_at.setdefault(key, now)
+        self.setup_s.setdefault(key, float(setup_s))
+        return True
+
+    def missing(self):
+        """Return the (role, drone) still not ready, by drone then role."""
+        return [(role, i) for i in range(self.n) for role in self.roles
+                if (role, i) not in self.ready_at]
+
+    def all_ready(self):
+        """Return whether every expected node is ready."""
+        return len(self.ready_at) == self.n * len(self.roles)
+
+    def last(self, k=3):
+        """Return the ``k`` latest ready nodes as ((role, drone), time), latest last."""
+        return sorted(self.ready_at.items(), key=lambda item: item[1])[-k:]
+
+    @staticmethod
+    def label(role, drone):
+        """Return the node name of ``role`` on ``drone`` in the bring-up's graph."""
+        return f'/drone{drone}/{"noise_relay" if role == "relay" else role}'
+
+    def describe_missing(self, limit=6):
+        """Return the missing nodes as one short text, e.g. ``/drone3/controller, ...``."""
+        missing = self.missing()
+        names = [self.label(*key) for key in missing[:limit]]
+        more = len(missing) - len(names)
+        return ', '.join(names) + (f' and {more} more' if more > 0 else '')

@@ -269,8 +269,8 @@ def cdr_stamp_ns(data):
 
 
 # swarm_msgs/MotorCommand in CDR: stamp, frame_id, then 8-aligned uint64 step, int32 drone_id,
-# 8-aligned float64[4] rpm.
-_COMMAND_TAIL = struct.Struct('<Qi4x4d')
+# 8-aligned float64[4] rpm, uint8 source.
+_COMMAND_TAIL = struct.Struct('<Qi4x4dB')
 
 
 class MotorCommandWriter:
@@ -282,10 +282,11 @@ class MotorCommandWriter:
         self._struct = struct.Struct(f'<4siI{len(strings)}s{_COMMAND_TAIL.format[1:]}')
         self._strings = strings
 
-    def pack(self, stamp_ns, step, drone_id, rpm):
-        """Return the serialized message; ``rpm`` is 4 plain floats."""
+    def pack(self, stamp_ns, step, drone_id, rpm, source=0):
+        """Return the serialized message; ``rpm`` is 4 plain floats, ``source`` a SOURCE_*."""
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-        return self._struct.pack(_CDR_LE, sec, nanosec, self._strings, step, drone_id, *rpm)
+        return self._struct.pack(_CDR_LE, sec, nanosec, self._strings, step, drone_id, *rpm,
+                                 source)
 
 
 def read_motor_command_cdr(data):
@@ -293,10 +294,10 @@ def read_motor_command_cdr(data):
     stamp_ns = cdr_stamp_ns(data)
     try:
         offset = _aligned(_after_string(data, 12), 8)
-        step, drone_id, *rpm = _COMMAND_TAIL.unpack_from(data, offset)
+        step, drone_id, *rpm, source = _COMMAND_TAIL.unpack_from(data, offset)
     except struct.error:
         raise MessageError(f'motor command is truncated ({len(data)} bytes)') from None
-    return MotorCommandValues(stamp_ns, step, drone_id, tuple(rpm))
+    return MotorCommandValues(stamp_ns, step, drone_id, tuple(rpm), source)
 
 
 def read_odometry_cdr(data):

@@ -45,6 +45,12 @@ LATCHED_READER = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: Readers of /swarm/ready: every node's latched announcement, a burst of 3N of them when the
+#: reader joins late, all kept until the callbacks take them.
+READY_READER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: Discrete events and metrics: few, all of them wanted.
 EVENTS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,

@@ -43,6 +43,7 @@ GRAPH_MESSAGE_TYPES = (
     'swarm_msgs/msg/SwarmEvent',              # /swarm/events (sim_node)
     'swarm_msgs/msg/SwarmMetrics',            # /swarm/metrics (metrics_node)
     'swarm_msgs/msg/MotorCommand',            # /drone<i>/motor_rpm (pid_node)
+    'swarm_msgs/msg/NodeReady',               # /swarm/ready (relays, controllers, PIDs)
     'visualization_msgs/msg/MarkerArray',     # /swarm/markers (markers_node)
 )
 

@@ -17,6 +17,7 @@ import shlex
 import signal
 import subprocess
 import time
+from xml.sax.saxutils import escape
 
 from swarm_sim.ros.params import yaml_scalar
 from swarm_sim.tools.plugins import controllers, node_class
@@ -65,7 +66,7 @@ class NodeSpec:
 
 def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
                filter_sigma=0.0, shield=False, recording=False, markers=False,
-               params_file=None):
+               params_file=None, startup_timeout_s=None):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``noise`` is a :class:`swarm_sim.core.noise.NoiseParams` for every relay; ``seed`` seeds the
@@ -76,7 +77,8 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     ``markers``: the graph has a markers node (``/swarm/markers``, drawing drone 0's view);
     ``params_file`` goes to every node as ``--params-file``, under the graph's own values: what
     the graph sets (the scenario, its drone count, clock, seed and rates, the noise, the model,
-    the filter and the shield) wins over the file (see :func:`check_params_file`).
+    the filter and the shield) wins over the file (see :func:`check_params_file`);
+    ``startup_timeout_s``: the simulator's (None: its default, 30 s + 3 s per drone).
     """
     from swarm_sim.core.noise import NoiseParams
     from swarm_sim.core.safety import SafetyParams
@@ -96,6 +98,8 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
                   ('min_odom_subscribers', 2), ('min_state_subscribers',
                    scenario.n_drones + 2 + bool(recording) + bool(markers)),
                   ('clock_hz', scenario.ctrl_hz)]
+    if startup_timeout_s is not None:
+        sim_params.append(('startup_timeout_s', float(startup_timeout_s)))
     specs = [
         NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
         NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',
@@ -167,6 +171,86 @@ def check_params_file(params_file, scenario, controller='gnn', markers=False):
                         problem = str(error)
                 if problem:
                     raise ConfigError(f'{spec.label}: {problem} (see its --help)')
+
+
+#: Under ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` rmw_fastrtps announces a participant to the
+#: unicast discovery ports of participant ids 0 to 31 on 127.0.0.1 only. Two participants that
+#: both got an id of 32 or more never find each other: measured, 36 idle participants, then a
+#: publisher and a subscriber started after them did not match in 20 s (2026-12-22). One process
+#: per node has 3N + 3 participants, so from N = 10 on some drones' relay, controller and PID
+#: could not see each other, and those drones never flew. rmw's LOCALHOST also replaces the
+#: transports of a Fast DDS profile, so the profile below makes LOCALHOST itself.
+LOCALHOST_PEERS = 32
+
+_LOCALHOST_PROFILE = '''<?xml version="1.0" encoding="UTF-8"?>
+<!-- Written by swarm_up for one run: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST as rmw_fastrtps
+     makes it (no multicast, unicast announcements to 127.0.0.1{peers}), with room for {range}
+     participants instead of rmw's 32, over UDPv4 only: Fast DDS's shared-memory transport logs
+     "Failed init_port ... open_and_lock_file failed" when many participants start at once on a
+     busy machine (a 2 s lock timeout, eProsima/Fast-DDS#6117). -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>swarm_udp</transport_id>
+      <type>UDPv4</type>
+      <maxInitialPeersRange>{range}</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="swarm_localhost" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>swarm_udp</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <metatrafficUnicastLocatorList>
+          <locator><udpv4/></locator>
+        </metatrafficUnicastLocatorList>
+        <initialPeersList>
+{locators}
+        </initialPeersList>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+'''
+
+
+def discovery_environment(participants, folder, environ=None):
+    """Return the environment a graph of ``participants`` needs to discover itself, and a note.
+
+    Under LOCALHOST discovery (the stack's default), writes ``folder/fastdds_localhost.xml``:
+    the same discovery with room for every participant (and 16 more: restarts, tools), over
+    UDPv4; returns the variables that select it (``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``
+    lets the profile's settings stand). A participant under rmw's own LOCALHOST (``ros2`` tools,
+    tests) still finds the graph: the graph's participants announce themselves to its port.
+    Returns ``({}, note)`` where the user chose the discovery (another range, a Fast DDS profile
+    or a discovery server of their own); the note warns when so many participants may not all
+    discover each other (else '').
+    """
+    environ = os.environ if environ is None else environ
+    scope = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '') or 'LOCALHOST'
+    if scope != 'LOCALHOST':
+        return {}, ''
+    if environ.get('FASTRTPS_DEFAULT_PROFILES_FILE') or \
+            environ.get('ROS_DISCOVERY_SERVER'):
+        if participants <= LOCALHOST_PEERS:
+            return {}, ''
+        return {}, (f'warning: {participants} participants under LOCALHOST discovery with your '
+                    'own Fast DDS profile (or discovery server): rmw_fastrtps announces to '
+                    f'{LOCALHOST_PEERS} of them only, so some nodes may never discover each '
+                    'other; use --compose, or give your profile a maxInitialPeersRange')
+    peers = ['127.0.0.1'] + [p.strip() for p in environ.get('ROS_STATIC_PEERS', '').split(';')
+                             if p.strip()]
+    locators = '\n'.join(f'          <locator><udpv4><address>{escape(p)}</address></udpv4>'
+                          '</locator>' for p in peers)
+    path = Path(folder) / 'fastdds_localhost.xml'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(_LOCALHOST_PROFILE.format(
+        range=max(participants + 16, LOCALHOST_PEERS), locators=locators,
+        peers=' and ROS_STATIC_PEERS' if len(peers) > 1 else ''))
+    return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT',
+            'FASTRTPS_DEFAULT_PROFILES_FILE': str(path.resolve())}, ''
 
 
 def executable_path(package, executable):

@@ -17,7 +17,8 @@ SUMMARY_KEYS = (
     'n_drones', 'controller', 'model', 'seed', 'clock', 'transport', 'noise', 'drones_at_goal',
     'collisions', 'episode_reward', 'final_goal_distance_m', 'min_pair_distance_m',
     'min_obstacle_clearance_m', 'sim_time_s', 'wall_time_s', 'real_time_factor', 'late_inputs',
-    'per_drone', 'completed', 'failure',
+    'start_wait_s', 'failsafe_s_per_drone', 'late_setpoint_s_per_drone',
+    'rotors_stopped_s_per_drone', 'per_drone', 'completed', 'failure',
 )
 
 

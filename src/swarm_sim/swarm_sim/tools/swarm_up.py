@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from swarm_sim.core.arrays import check_ids, MessageError
+from swarm_sim.core.lockstep import ReadyRoster
 from swarm_sim.core.noise import NoiseParams
 from swarm_sim.core.resources import reward_config_path, scenario_path
 from swarm_sim.core.reward import EpisodeMetrics, RewardParams
@@ -33,6 +34,7 @@ from swarm_sim.tools.bringup import (
     check_params_file,
     ComposedGraph,
     CONTROLLERS,
+    discovery_environment,
     parse_prefix,
     plan_graph,
     ProcessGraph,
@@ -115,6 +117,10 @@ def build_parser():
                              'the run folder')
     parser.add_argument('--timeout', type=float, default=600.0,
                         help='give up when the episode has not ended after this long [s wall]')
+    parser.add_argument('--startup-timeout', type=float, default=None, metavar='S',
+                        help="fail, before step 0, when not every drone's relay, controller and "
+                             'PID is ready after this long [s wall]; default 30 s + 3 s per '
+                             'drone')
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
                         help="this process's executor: rclpy's EventsExecutor or the "
                              'SingleThreadedExecutor')
@@ -158,6 +164,9 @@ def _check_args(args):
         args.prefixes = [parse_prefix(text) for text in args.prefix]
     except ValueError as error:
         raise UsageError(str(error)) from None
+    if args.startup_timeout is not None and not args.startup_timeout > 0:
+        raise UsageError(f'--startup-timeout {args.startup_timeout}: give a positive number of '
+                         'seconds')
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f'--duration {args.duration}: give a positive number of seconds')
     if args.seed is not None and args.seed < 0:
@@ -211,11 +220,19 @@ def _check_args(args):
     return path, scenario, model, policy
 
 
+def startup_limit_s(args, scenario):
+    """Return how long the flight stacks may take to be ready [s wall] (``--startup-timeout``)."""
+    if args.startup_timeout is not None:
+        return args.startup_timeout
+    return 30.0 + 3.0 * scenario.n_drones
+
+
 def _plan(args, scenario_file, scenario, model):
     """Return the NodeSpecs of the graph this command line flies."""
     return plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
                       scenario.seed, args.filter_sigma, args.shield, recording=args.record,
-                      markers=args.markers, params_file=args.params_file)
+                      markers=args.markers, params_file=args.params_file,
+                      startup_timeout_s=startup_limit_s(args, scenario) + 30.0)
 
 
 def dry_run(args, scenario_file, scenario, model):
@@ -255,7 +272,7 @@ def _flight_rate(supervisor, ended, pid_hz):
     """Sim seconds per wall second from step 1 on.
 
     Step 0 waits for every drone to answer it (DDS discovery: 0.1-3 s), in both clock modes;
-    that wait says nothing about how fast the graph flies, so it is ``start_wait_s`` instead.
+    that wait says nothing about how fast the graph flies, so it is part of ``start_wait_s``.
     """
     if supervisor.flight_wall is None or supervisor.last_step < 2:
         return 0.0
@@ -279,7 +296,12 @@ def run_inproc(args, scenario, model, policy, reward):
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
                'real_time_factor': sim_time / max(result.wall_time_s, 1e-9),
-               'start_wait_s': 0.0, 'late_inputs': 0,
+               'start_wait_s': 0.0, 'startup': None,
+               'failsafe_s_per_drone': [0.0] * scenario.n_drones,
+               'late_setpoint_s_per_drone': [0.0] * scenario.n_drones,
+               'rotors_stopped_s_per_drone': [0.0] * scenario.n_drones,
+               'first_uncontrolled_s_per_drone': [None] * scenario.n_drones,
+               'late_inputs': 0,
                'late_inputs_per_drone': [0] * scenario.n_drones,
                'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
                'diagnostics': {}, 'contacts': result.contact_log,
@@ -294,7 +316,7 @@ class Supervisor:
         from diagnostic_msgs.msg import DiagnosticArray
         from rosgraph_msgs.msg import Clock
 
-        from swarm_msgs.msg import SwarmEvent, SwarmState, World
+        from swarm_msgs.msg import NodeReady, SwarmEvent, SwarmState, World
         from swarm_sim.ros import qos
 
         self.node = node
@@ -320,6 +342,17 @@ class Supervisor:
         self.first_state_wall = None    # wall time [s, monotonic] of step 0's state
         self.flight_wall = None         # ... of step 1's: step 0 is the start handshake
         self.events = SwarmEvent
+        self.flags = SwarmState
+        # Steps each drone flew on its PID's failsafe, on a late setpoint, with stopped rotors
+        # (the states' flags: sim time, so a lockstep run counts the same whatever the load),
+        # and the first step of each.
+        self.failsafe_steps = np.zeros(n, dtype=np.int64)
+        self.late_setpoint_steps = np.zeros(n, dtype=np.int64)
+        self.stopped_steps = np.zeros(n, dtype=np.int64)
+        self.first_uncontrolled = np.full(n, -1, dtype=np.int64)
+        # The flight stacks' start-up announcements, on this process's clock.
+        self.roster = ReadyRoster(n)
+        node.create_subscription(NodeReady, '/swarm/ready', self._on_ready, qos.READY_READER)
         node.create_subscription(SwarmState, '/swarm/states', self._on_states,
                                  qos.recording_qos(scenario.clock), raw=True)   # NumPy decoding
         node.create_subscription(SwarmEvent, '/swarm/events', self._on_event, qos.EVENTS)
@@ -333,6 +366,10 @@ class Supervisor:
     def _on_world(self, msg):
         self.taken += 1
         self.heard_simulator = True
+
+    def _on_ready(self, msg):
+        self.taken += 1
+        self.roster.announce(msg.role, msg.drone_id, time.monotonic(), msg.setup_s)
 
     def _on_clock(self, msg):
         self.taken += 1
@@ -377,6 +414,14 @@ class Supervisor:
         k = state.step
         self.position[k] = state.position[order]
         self.velocity[k] = state.velocity[order]
+        flags = state.flags[order]
+        failsafe = (flags & self.flags.FLAG_FAILSAFE) > 0
+        late = (flags & self.flags.FLAG_LATE_SETPOINT) > 0
+        stopped = (flags & self.flags.FLAG_ALIVE) == 0
+        self.failsafe_steps += failsafe
+        self.late_setpoint_steps += late
+        self.stopped_steps += stopped
+        self.first_uncontrolled[(self.first_uncontrolled < 0) & (failsafe | late | stopped)] = k
         self.last_step = k
         self.metrics.add_state(state.time, state.position[order],
                                score=k % self.score_every == 0)
@@ -475,6 +520,12 @@ def run_ros(args, scenario_file, scenario, model, reward):
     from rclpy.signals import SignalHandlerOptions
 
     specs = _plan(args, scenario_file, scenario, model)
+    if not args.compose:
+        # Before this process's own participant: it and every node process discover alike.
+        env, note = discovery_environment(len(specs) + 1, Path(args.output) / 'logs')
+        os.environ.update(env)
+        if note:
+            print(note, file=sys.stderr)
     # Ctrl-C and SIGTERM end the flight as a KeyboardInterrupt in this loop, not through
     # rclpy's handler: that shuts the context down under a spinning executor, which then
     # raises ExternalShutdownException or, inside its wait, a bare RuntimeError.
@@ -510,6 +561,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     deaths, restarts, failure, crash = [], [], None, None
     progress = _Progress(scenario, quiet=args.quiet)
     started = time.monotonic()
+    startup_limit = startup_limit_s(args, scenario)
 
     def heard_yet():   # spins the bring-up's node a moment: has the simulator been heard?
         executor.spin_once(timeout_sec=0.05)
@@ -564,6 +616,11 @@ def run_ros(args, scenario_file, scenario, model, reward):
                     executor, supervisor,
                     [s.label for s in specs if not s.is_simulator and s.label not in dead])
                 break
+            if supervisor.first_state_wall is None and now - started > startup_limit:
+                failure = (f'not ready within {startup_limit:g} s (--startup-timeout): '
+                           f'{supervisor.roster.describe_missing()}; nothing flew; see their '
+                           f'logs in {Path(args.output) / "logs"}')
+                break
             if now - started > args.timeout:
                 failure = f'the episode did not end within --timeout {args.timeout:g} s'
                 break
@@ -579,9 +636,9 @@ def run_ros(args, scenario_file, scenario, model, reward):
     status = 1
     teardown = Teardown(urgent=interrupted.since(interrupted.count))
     try:
-        status = report(args, scenario, model,
-                        *_ros_results(args, scenario, model, supervisor, deaths, restarts,
-                                      failure, started, ended), failure)
+        results = _ros_results(args, scenario, model, supervisor, deaths, restarts, failure,
+                               started, ended, startup_limit)
+        status = report(args, scenario, model, *results, results[0]['failure'])
     finally:   # whatever happened above: no process of the graph is left behind
         # ProcessGraph.stop: SIGINT, 5 s, SIGTERM, 2 s, SIGKILL, 2 s; then kill what is left.
         if not teardown.run('graph stop', graph.stop, deadline_s=15.0) and \
@@ -604,16 +661,75 @@ def run_ros(args, scenario_file, scenario, model, reward):
     return teardown.exit(status)
 
 
-def _ros_results(args, scenario, model, supervisor, deaths, restarts, failure, started, ended):
-    """Return (summary, t, position, velocity) of the flight the bring-up's node recorded."""
+def _startup(supervisor, started, limit_s):
+    """Return the start-up part of the summary: when the flight stacks were ready, who last."""
+    roster = supervisor.roster
+    ready_s = (max(roster.ready_at.values()) - started) if roster.all_ready() else None
+    if ready_s is not None and supervisor.first_state_wall is not None:
+        # The simulator heard the last announcement before this process did.
+        ready_s = min(ready_s, supervisor.first_state_wall - started)
+    setup = {}
+    for (role, _), seconds in roster.setup_s.items():
+        setup.setdefault(role, []).append(seconds)
+    return {
+        'limit_s': limit_s,
+        'ready_s': ready_s,   # from the bring-up's start to the last node's announcement
+        'step0_s': (supervisor.flight_wall - supervisor.first_state_wall
+                    if supervisor.flight_wall else None),   # step 0's answer (the handshake)
+        'last_ready': [{'node': ReadyRoster.label(*key), 'ready_s': t - started}
+                       for key, t in roster.last(3)],
+        'not_ready': [ReadyRoster.label(*key) for key in roster.missing()],
+        # each role's slowest process: from its start to ready (imports, model, discovery)
+        'setup_s_max': {role: max(values) for role, values in sorted(setup.items())},
+    }
+
+
+def _uncontrolled_failure(scenario, supervisor):
+    """Return the failure line for drones flown without their controller or PID, or None.
+
+    In lockstep a late setpoint counts too: lockstep means every step waits for every drone.
+    """
+    period = 1.0 / scenario.pid_hz
+    kinds = [("on its PID's failsafe, without its controller", supervisor.failsafe_steps),
+             ('with stopped rotors, without its PID', supervisor.stopped_steps)]
+    if scenario.clock == 'lockstep':
+        kinds.append(('on a late setpoint (lockstep broken)', supervisor.late_setpoint_steps))
+    parts = []
+    for what, steps in kinds:
+        drones = np.flatnonzero(steps)
+        if drones.size:
+            each = ', '.join(f'{i}: {steps[i] * period:.2f} s' for i in drones[:6])
+            more = f' and {drones.size - 6} more' if drones.size > 6 else ''
+            parts.append(f'{drones.size} drone(s) flew {what} ({each}{more})')
+    return '; '.join(parts) or None
+
+
+def _ros_results(args, scenario, model, supervisor, deaths, restarts, failure, started, ended,
+                 startup_limit_s):
+    """Return (summary, t, position, velocity) of the flight the bring-up's node recorded.
+
+    A flight that ran to its end still fails (``completed: false``, the ``failure`` line) when
+    a drone flew without its controller or its PID, as the states flag it.
+    """
     k = supervisor.last_step
     wall = ended - (supervisor.first_state_wall or started)
     sim_time = max(k, 0) / scenario.pid_hz
+    period = 1.0 / scenario.pid_hz
+    if failure is None:
+        failure = _uncontrolled_failure(scenario, supervisor)
+    first = supervisor.first_uncontrolled
     summary = {**_summary_base(args, scenario, model, 'ros'), **supervisor.metrics.summary(),
                'sim_time_s': sim_time, 'wall_time_s': wall,
                'real_time_factor': _flight_rate(supervisor, ended, scenario.pid_hz),
-               'start_wait_s': (supervisor.flight_wall - supervisor.first_state_wall
+               # from the bring-up's start to step 1: every node ready, step 0 answered
+               'start_wait_s': (supervisor.flight_wall - started
                                 if supervisor.flight_wall else None),
+               'startup': _startup(supervisor, started, startup_limit_s),
+               'failsafe_s_per_drone': (supervisor.failsafe_steps * period).tolist(),
+               'late_setpoint_s_per_drone': (supervisor.late_setpoint_steps * period).tolist(),
+               'rotors_stopped_s_per_drone': (supervisor.stopped_steps * period).tolist(),
+               'first_uncontrolled_s_per_drone': [None if s < 0 else s * period
+                                                  for s in first.tolist()],
                'late_inputs': supervisor.late_inputs,
                'late_inputs_per_drone': supervisor.late_per_drone, 'node_deaths': deaths,
                'node_restarts': restarts, 'rejected_messages': supervisor.rejected,

@@ -1,8 +1,15 @@
 """The sim's and the PID's wait decisions on a clock the test hands in: no rclpy, no sleep."""
 
 import numpy as np
+import pytest
 
-from swarm_sim.core.lockstep import CommandWait, SilenceWatch, StepBarrier, TickMonitor
+from swarm_sim.core.lockstep import (
+    CommandWait,
+    ReadyRoster,
+    SilenceWatch,
+    StepBarrier,
+    TickMonitor,
+)
 
 
 def barrier(n=3, now=100.0):
@@ -159,3 +166,37 @@ def test_an_input_is_silent_after_the_limit_once_and_back_when_it_comes():
     assert w.check(102.0) is None             # said once per silence
     assert w.fed(102.1) and not w.silent      # back
     assert w.silent_for(102.2) == 0.0
+
+
+# -- ReadyRoster ----------------------------------------------------------------------------
+
+def test_the_roster_is_complete_once_every_drones_relay_controller_and_pid_announced():
+    roster = ReadyRoster(2)
+    order = [('pid', 1), ('relay', 0), ('controller', 0), ('pid', 0), ('relay', 1)]
+    for t, (role, drone) in enumerate(order):
+        assert roster.announce(role, drone, float(t), setup_s=1.5)
+        assert not roster.all_ready()
+    assert roster.missing() == [('controller', 1)]
+    assert roster.describe_missing() == '/drone1/controller'
+    assert roster.announce('controller', 1, 9.0)
+    assert roster.all_ready() and roster.missing() == []
+    assert [key for key, _ in roster.last(2)] == [('relay', 1), ('controller', 1)]
+
+
+def test_the_roster_keeps_the_first_announcement_and_sets_aside_unexpected_ones():
+    roster = ReadyRoster(2, roles=('pid',))
+    assert roster.announce('pid', 0, 1.0) and roster.announce('pid', 0, 5.0)   # a restart
+    assert roster.ready_at[('pid', 0)] == 1.0
+    assert not roster.announce('controller', 0, 2.0)   # not waited for
+    assert not roster.announce('pid', 7, 2.0)          # no such drone
+    assert roster.unexpected == [('controller', 0), ('pid', 7)]
+    assert roster.missing() == [('pid', 1)]
+    assert roster.label('relay', 3) == '/drone3/noise_relay'
+
+
+def test_the_roster_names_at_most_a_few_missing_nodes():
+    roster = ReadyRoster(3)
+    assert roster.describe_missing(limit=2) == \
+        '/drone0/noise_relay, /drone0/controller and 7 more'
+    with pytest.raises(ValueError, match='unknown roles'):
+        ReadyRoster(1, roles=('pilot',))

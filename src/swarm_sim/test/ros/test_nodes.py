@@ -24,7 +24,8 @@ THREE = [[-1.0, 1.0], [-1.0, 0.5], [-1.0, 0.0]]
 def fly(ros_context, executor, scenario, pid_ids=(0, 1, 2), kill_pid_at=None, setpoints=None):
     """Compose a sim and PID nodes, fly to the end; return (sim, recorded states, events)."""
     sim = SimNode(context=ros_context, parameter_overrides=[
-        Parameter('scenario', value=scenario), Parameter('startup_timeout_s', value=2.0)])
+        Parameter('scenario', value=scenario), Parameter('startup_timeout_s', value=2.0),
+        Parameter('ready_roles', value='pid')])
     pids = {i: PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
         Parameter('wait_for_controller', value=False)]) for i in pid_ids}
     probe = rclpy.create_node('probe', context=ros_context)
@@ -286,8 +287,9 @@ def test_realtime_episode_starts_its_clock_once_every_drone_answered_step_0(
     from swarm_msgs.msg import MotorCommand
 
     scenario = write_scenario(tmp_path, THREE, clock='realtime')
-    sim = SimNode(context=ros_context, parameter_overrides=[
-        Parameter('scenario', value=scenario), Parameter('resend_s', value=0.1)])
+    sim = SimNode(context=ros_context, parameter_overrides=[   # no NodeReady: a bare graph
+        Parameter('scenario', value=scenario), Parameter('resend_s', value=0.1),
+        Parameter('ready_roles', value='')])
     pids = [PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=[
         Parameter('clock', value='realtime'), Parameter('wait_for_controller', value=False)])
         for i in (0, 1)]
@@ -413,5 +415,39 @@ def test_lockstep_pid_takes_a_late_copy_of_tick_0s_setpoint_for_a_copy(ros_conte
         assert answered(step)
     assert answers[0] == answers[1]  # bit for bit: the copy changed nothing
     for node in (*pids, probe):
+        executor.remove_node(node)
+        node.destroy_node()
+
+
+def test_step_0_waits_for_every_drones_ready_pid_and_the_summary_of_who_was_last(
+        ros_context, executor, tmp_path):
+    """No state goes out while a drone's PID has not announced itself on /swarm/ready."""
+    scenario = write_scenario(tmp_path, THREE)
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('scenario', value=scenario), Parameter('ready_roles', value='pid'),
+        Parameter('startup_timeout_s', value=60.0)])
+    probe = rclpy.create_node('ready_probe', context=ros_context)
+    sent, flags = [], {}
+    probe.create_subscription(
+        SwarmState, '/swarm/states',
+        lambda m: (sent.append(m.step), flags.setdefault(m.step, bytes(m.flags))),
+        qos.LOCKSTEP_STATE)
+    params = [Parameter('wait_for_controller', value=False)]
+    pids = [PidNode(context=ros_context, namespace=f'/drone{i}', parameter_overrides=params)
+            for i in (0, 1)]
+    for node in (sim, probe, *pids):
+        executor.add_node(node)
+    assert spin_until(executor, lambda: all(p.ready.ready for p in pids), timeout_s=10.0)
+    spin_until(executor, lambda: False, timeout_s=1.5)
+    assert not sim._started and sent == [] and sim.roster.missing() == [('pid', 2)]
+    last = PidNode(context=ros_context, namespace='/drone2', parameter_overrides=params)
+    executor.add_node(last)
+    assert spin_until(executor, lambda: sim.step >= 10, timeout_s=20.0)
+    assert sim.roster.all_ready() and sim.roster.last(1)[0][0] == ('pid', 2)
+    assert sent[0] == 0
+    # PIDs flown without a controller hold position on their failsafe, and the states say so.
+    assert spin_until(executor, lambda: 5 in flags, timeout_s=5.0)
+    assert all(f & SwarmState.FLAG_FAILSAFE for f in flags[5]) and flags[0] == bytes([1] * 3)
+    for node in (*pids, last, probe, sim):
         executor.remove_node(node)
         node.destroy_node()

@@ -42,6 +42,7 @@ from swarm_sim.ros.params import (
     DRONE_PARAMS,
     Param,
 )
+from swarm_sim.ros.ready import ReadyAnnouncer
 
 
 COMMON_PARAMS = [
@@ -121,6 +122,9 @@ class ControllerNode(Node):
             self._wait_timer = self.create_timer(cfg['observation_wait_s'], self._on_wait_timer,
                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
             self._wait_timer.cancel()
+        self.ready = ReadyAnnouncer(self, 'controller', self.drone_id,
+                                    reads=['odom', 'observed_states', 'observed_world'],
+                                    writes=['cmd_vel'])
 
     def make_policy(self, cfg):
         """Return the policy object; implemented by the concrete controller nodes."""

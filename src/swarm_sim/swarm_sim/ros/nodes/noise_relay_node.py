@@ -43,6 +43,7 @@ from swarm_sim.ros.params import (
     PID_HZ,
     validating_callback,
 )
+from swarm_sim.ros.ready import ReadyAnnouncer
 
 
 NOISE_PARAMS = [
@@ -105,6 +106,9 @@ class NoiseRelayNode(Node):
                              clock_mode=cfg['clock'])
         self.add_on_set_parameters_callback(
             validating_callback(NOISE_PARAMS, self._apply_noise_changes))
+        self.ready = ReadyAnnouncer(self, 'relay', self.drone_id,
+                                    reads=['/swarm/states', '/swarm/world'],
+                                    writes=['observed_states', 'observed_world'])
 
     def _apply_noise_changes(self, changes):
         self.channel.update(**changes)

@@ -50,6 +50,7 @@ from swarm_sim.ros.params import (
     DRONE_PARAMS,
     Param,
 )
+from swarm_sim.ros.ready import ReadyAnnouncer
 
 
 class PidNode(Node):
@@ -113,6 +114,9 @@ class PidNode(Node):
             self._wait_timer = self.create_timer(cfg['realtime_cmd_wait_s'],
                                                  self._on_wait_timer, clock=steady)
             self._wait_timer.cancel()
+        self.ready = ReadyAnnouncer(
+            self, 'pid', self.drone_id, writes=['motor_rpm'],
+            reads=['odom', 'cmd_vel'] if cfg['wait_for_controller'] else ['odom'])
 
     def _on_world(self, msg):
         if not self.cfg['altitude'] and np.isfinite(msg.altitude) and msg.altitude > 0:
@@ -235,7 +239,15 @@ class PidNode(Node):
             self.altitude = altitude
         rpm = self.pid.compute(odom.position.tolist(), odom.quaternion.tolist(),
                                odom.velocity.tolist(), target, altitude)
-        data = self._rpm_writer.pack(t, step, self.drone_id, rpm)
+        # What the rotors follow: this control period's setpoint, an earlier one (it did not
+        # come in time), or the failsafe. The simulator flags it in the state, in sim time.
+        if self.guard.holding:
+            source = MotorCommand.SOURCE_FAILSAFE
+        elif self.guard.setpoint[0] >= t - t % self.tick_ns:
+            source = MotorCommand.SOURCE_CONTROLLER
+        else:
+            source = MotorCommand.SOURCE_LATE
+        data = self._rpm_writer.pack(t, step, self.drone_id, rpm, source)
         self.rpm_pub.publish(data)
         self._last = (t, data)
 

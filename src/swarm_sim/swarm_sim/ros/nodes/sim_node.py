@@ -5,6 +5,14 @@ six 240 Hz physics steps) it publishes ``/clock``, ``/drone<i>/odom``, ``/swarm/
 period's ``/swarm/events``; ``/swarm/world`` is latched. It consumes ``/drone<i>/motor_rpm`` and
 serves ``/swarm/reset``.
 
+Start-up, in both clock modes: step 0 is published once every drone's relay, controller and PID
+said it is ready on ``/swarm/ready`` (``ready_roles``; each set up, its model loaded, its topics
+connected) and the simulator itself sees each drone's PID and subscribers. Past
+``startup_timeout_s`` (by default 30 s + 3 s per drone) it starts anyway with one error line
+naming the nodes not ready; their drones then fly on their PIDs' failsafe, which the states
+flag (``FLAG_FAILSAFE``; ``FLAG_LATE_SETPOINT`` for a setpoint of an earlier control period), so
+the bring-up reports them.
+
 Clock modes (DESIGN.md "Time and lockstep"):
 
 - ``lockstep``: the state of step k is published, then the node waits until every live drone's
@@ -36,10 +44,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from swarm_msgs.msg import MotorCommand, SwarmEvent, SwarmState, World
+from swarm_msgs.msg import MotorCommand, NodeReady, SwarmEvent, SwarmState, World
 from swarm_msgs.srv import ResetEpisode
 from swarm_sim.core.arrays import MessageError
-from swarm_sim.core.lockstep import StepBarrier, TickMonitor
+from swarm_sim.core.lockstep import FLIGHT_STACK, ReadyRoster, StepBarrier, TickMonitor
 from swarm_sim.core.physics import DRONE_DRONE, DRONE_GROUND, SwarmPhysics
 from swarm_sim.core.resources import scenario_path
 from swarm_sim.core.scenario import load_scenario, MAX_DRONES
@@ -111,9 +119,15 @@ class SimNode(Node):
               'lockstep, and step 0 in realtime: re-publish the current state after this long '
               'without progress [s wall]',
               0.01, 60.0),
-        Param('startup_timeout_s', 30.0,
-              "wait at most this long for every drone's PID to connect before step 0 [s wall]",
-              0.0, 600.0),
+        Param('startup_timeout_s', -1.0,
+              "wait at most this long for every drone's flight stack to be ready before step 0 "
+              '(ready_roles on /swarm/ready, each PID connected) [s wall]; past it the episode '
+              "starts anyway and the drones not ready fly on their PIDs' failsafe (FLAG_FAILSAFE "
+              'in the states); -1: 30 s + 3 s per drone', -1.0, 3600.0),
+        Param('ready_roles', ','.join(FLIGHT_STACK),
+              "comma-separated roles of each drone's flight stack that step 0 waits for "
+              f"(swarm_msgs/NodeReady on /swarm/ready; some of {', '.join(FLIGHT_STACK)}); "
+              "empty: none, only each PID's motor_rpm publisher"),
         Param('min_odom_subscribers', 1,
               'start-up: wait until each /drone<i>/odom has this many subscribers', 0, 100),
         Param('min_state_subscribers', 0,
@@ -165,11 +179,22 @@ class SimNode(Node):
         self.ids = np.arange(self.n, dtype=np.int32)
         self.late_inputs = np.zeros(self.n, dtype=np.int64)
         self.health = Health(self)
+        # Start-up: step 0 waits until every drone's relay, controller and PID said it is ready.
+        roles = [r.strip() for r in cfg['ready_roles'].split(',') if r.strip()]
+        try:
+            self.roster = ReadyRoster(self.n, roles)
+        except ValueError as error:
+            raise ConfigError(f'ready_roles={cfg["ready_roles"]!r}: {error}') from None
+        self.startup_timeout_s = cfg['startup_timeout_s'] if cfg['startup_timeout_s'] >= 0 \
+            else 30.0 + 3.0 * self.n
+        self.create_subscription(NodeReady, '/swarm/ready', self._on_ready, qos.READY_READER)
+        self._created = time.monotonic()
+        self._waiting_logged = self._created
         # Lockstep: which drones' commands a step waits for, and for how long (a drone that let
         # a step time out is not waited for until it answers again).
         self.barrier = StepBarrier(self.n, sc.lockstep_timeout_s, cfg['first_step_timeout_s'],
-                                   cfg['resend_s'], cfg['startup_timeout_s'],
-                                   now=time.monotonic())
+                                   cfg['resend_s'], self.startup_timeout_s,
+                                   now=self._created)
         self.pacing = TickMonitor(self.pid_period / cfg['realtime_factor'])
         # Wall-clock health: odom-to-command latency of each drone's answer to the state just
         # published [s], and the intervals between realtime ticks [s] (late ticks miss periods).
@@ -196,6 +221,7 @@ class SimNode(Node):
         self.collided = np.zeros(self.n, dtype=bool)
         self.at_goal = np.zeros(self.n, dtype=bool)
         self.motor_stale = np.zeros(self.n, dtype=bool)
+        self.source = np.zeros(self.n, dtype=np.uint8)   # MotorCommand.SOURCE_* applied
         self.finished = False
         self.barrier.reset(time.monotonic())
         world = fill_world(World(), 0.0, self.world)
@@ -247,6 +273,7 @@ class SimNode(Node):
                                              f'({self.last_command_step[i]})')
         top = self.physics.params.max_rpm
         self.rpm[i] = [min(max(r, 0.0), top) for r in msg.rpm]
+        self.source[i] = msg.source
         if msg.step == self.step and not self.barrier.received[i] and \
                 self.barrier.last_publish is not None:
             self.latencies.append(time.monotonic() - self.barrier.last_publish)
@@ -262,11 +289,12 @@ class SimNode(Node):
         barrier = self.barrier
         if not self._started:
             if barrier.start_due(now, self._ready()):
-                self._started = True
-                barrier.begin_wait(now)
-                self.get_logger().info(f'episode started (seed {self.scenario.seed})')
-                self._event(SwarmEvent.EPISODE_START, detail=f'seed {self.scenario.seed}')
-                self._publish_state()
+                self._start(now)
+            elif now - self._waiting_logged > 10.0:
+                self._waiting_logged = now
+                self.get_logger().info(
+                    f'waiting for {len(self.roster.missing())} nodes to be ready: '
+                    f'{self.roster.describe_missing()}')
             return
         if self.finished:
             # A heartbeat: the last state again, so that the nodes can tell an episode that
@@ -306,7 +334,35 @@ class SimNode(Node):
         if not self.lockstep and self.step == 1:
             self.get_logger().info(f'step 0 answered after {waited:.2f} s: real time starts')
 
+    def _on_ready(self, msg):
+        if not self.roster.announce(msg.role, msg.drone_id, time.monotonic(), msg.setup_s):
+            self.get_logger().warning(
+                f'{msg.node} announced itself as {msg.role!r} of drone {msg.drone_id}, which '
+                f'this simulator ({self.n} drones, waiting for {", ".join(self.roster.roles)}) '
+                'does not wait for')
+
+    def _start(self, now):
+        self._started = True
+        self.barrier.begin_wait(now)
+        waited = now - self._created
+        detail = f'seed {self.scenario.seed}'
+        if self.roster.all_ready():
+            last = ', '.join(f'{ReadyRoster.label(*key)} {t - self._created:.1f} s'
+                             for key, t in self.roster.last(3))
+            self.get_logger().info(f'episode started (seed {self.scenario.seed}) after '
+                                   f'{waited:.1f} s of start-up; the last ready: {last}')
+        else:
+            missing = self.roster.describe_missing()
+            detail += f'; not ready: {missing}'
+            self.get_logger().error(
+                f'not ready within startup_timeout_s={self.startup_timeout_s:g} s: {missing}; '
+                "starting anyway: those drones fly on their PIDs' failsafe")
+        self._event(SwarmEvent.EPISODE_START, detail=detail)
+        self._publish_state()
+
     def _ready(self):
+        if not self.roster.all_ready():
+            return False
         if self.count_subscribers('/swarm/states') < self.cfg['min_state_subscribers']:
             return False
         return all(self.count_subscribers(f'/drone{i}/odom') >= self.cfg['min_odom_subscribers']
@@ -371,9 +427,14 @@ class SimNode(Node):
         # Alive: its flight stack commands its rotors (a drone whose rotors were stopped for
         # want of commands is not one the others should flock with). Sim time, not the DDS
         # graph, decides: lockstep runs stay repeatable.
+        # The PID's failsafe, or a late setpoint, drove the step that led here.
         flags = (SwarmState.FLAG_ALIVE * (~self.motor_stale).astype(np.uint8)
                  | SwarmState.FLAG_COLLIDED * self.collided.astype(np.uint8)
-                 | SwarmState.FLAG_AT_GOAL * self.at_goal.astype(np.uint8))
+                 | SwarmState.FLAG_AT_GOAL * self.at_goal.astype(np.uint8)
+                 | SwarmState.FLAG_FAILSAFE * (self.source == MotorCommand.SOURCE_FAILSAFE)
+                 .astype(np.uint8)
+                 | SwarmState.FLAG_LATE_SETPOINT * (self.source == MotorCommand.SOURCE_LATE)
+                 .astype(np.uint8))
         msg = fill_swarm_state(SwarmState(), self.step, t, self.ids, state.position,
                                state.velocity, flags, state.quaternion)
         self.states_pub.publish(msg)
