@@ -165,6 +165,48 @@ def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
     assert summary['collisions'] == 0
 
 
+def test_twelve_drones_one_process_per_node_beside_a_busy_process_all_fly_as_composed(tmp_path):
+    """N = 12, one process per node (39 participants: past rmw LOCALHOST's 32 peer ports) and a
+    busy process on one of the 2 cores: every drone's flight stack is ready before step 0,
+    every drone flies on its controller, and lockstep gives the composed flight bit for bit."""
+    args = ('--drones', '12', '--duration', '4', '--controller', 'gnn')
+    hog = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+    try:
+        result, processes, process_states = swarm_up(tmp_path / 'processes', *args)
+    finally:
+        hog.kill()
+        hog.wait()
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert processes['completed'] and processes['startup']['not_ready'] == []
+    assert processes['startup']['ready_s'] <= processes['start_wait_s']
+    assert processes['failsafe_s_per_drone'] == [0.0] * 12
+    assert processes['late_setpoint_s_per_drone'] == [0.0] * 12
+    assert processes['late_inputs'] == 0 and processes['missing_states'] == 0
+    moved = np.linalg.norm(process_states['position'][-1, :, :2]
+                           - process_states['position'][0, :, :2], axis=1)
+    assert np.all(moved > 1.0), moved   # every drone flew (none hovered at its start)
+    result, composed, composed_states = swarm_up(tmp_path / 'composed', *args, '--compose')
+    assert result.returncode == 0, result.stderr[-3000:]
+    np.testing.assert_array_equal(process_states['position'], composed_states['position'])
+    assert processes['episode_reward'] == composed['episode_reward']
+    print(f"start-up {processes['start_wait_s']:.1f} s, last ready "
+          f"{processes['startup']['last_ready']}")
+
+
+def test_a_controller_not_up_within_the_startup_timeout_fails_the_run_before_step_0(tmp_path):
+    """Drone 1's controller starts 60 s late: swarm_up flies nothing, names drone 1's stack
+    (its relay and PID wait for the controller's topics), exits 1."""
+    late = "/drone1/controller=bash -c 'sleep 60; exec \"$@\"' late"
+    result, summary, states = swarm_up(tmp_path, '--drones', '2', '--startup-timeout', '12',
+                                       '--prefix', late, timeout=120)
+    assert result.returncode == 1
+    stack = ['/drone1/noise_relay', '/drone1/controller', '/drone1/pid']
+    assert f'not ready within 12 s (--startup-timeout): {", ".join(stack)}; nothing flew' in \
+        result.stderr, result.stderr[-3000:]
+    assert not summary['completed'] and summary['startup']['not_ready'] == stack
+    assert summary['sim_time_s'] == 0.0 and summary['start_wait_s'] is None
+
+
 @pytest.mark.parametrize('args, message', [
     (['--scenario', 'no_such_scenario'], "scenario 'no_such_scenario' not found"),
     (['--model', 'no_such_model'], 'no_such_model'),
@@ -282,6 +324,26 @@ def test_process_graph_starts_the_drones_once_the_simulator_is_heard(tmp_path):
     finally:
         graph.stop()
     assert all(p.poll() is not None for p in graph.processes.values())
+
+
+def test_process_graph_stops_a_node_whose_prefix_command_exited_first(tmp_path):
+    """A --prefix command can end before its node (it did: /usr/bin/time, at SIGTERM); the
+    node is still in its process group, and stop() ends the whole group."""
+    from swarm_sim.core.resources import scenario_path
+    from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.tools.bringup import plan_graph, ProcessGraph
+
+    path = scenario_path('deployment')
+    metrics = [s for s in plan_graph(path, load_scenario(path), 'boids')
+               if s.executable == 'metrics_node']
+    graph = ProcessGraph(metrics, tmp_path / 'logs', [('*', ['sh', '-c', '"$@" & exit 0', 'sh'])])
+    graph.start()
+    leader = graph.processes[metrics[0]]
+    leader.wait(timeout=10)   # the prefix is gone at once ...
+    os.killpg(leader.pid, 0)  # ... its node is not
+    graph.stop()
+    with pytest.raises(ProcessLookupError):
+        os.killpg(leader.pid, 0)
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['sigint', 'sigterm'])

@@ -128,6 +128,11 @@ swarm_build() {
     tail -n 30 "$SWARM_ROOT/log/swarm-build.log" >&2
     swarm_die "colcon build failed (log: log/swarm-build.log); fix the error above and rerun"
   fi
+  # Byte-compile what colcon installed: with PYTHONDONTWRITEBYTECODE set (as on CI), every node
+  # process would otherwise compile the stack's modules again at each start (~50 ms each, times
+  # 3N + 2 processes).
+  "$SWARM_VENV/bin/python" -m compileall -q "$SWARM_ROOT/install" >/dev/null ||
+    swarm_die "byte-compiling install/ failed; rerun, or delete install/ and rerun"
   echo "$want" >"$stamp"
 }
 

@@ -1,5 +1,6 @@
 """The one node lifecycle of the stack (Jazzy idiom), with ``--help`` and clean error lines."""
 
+import math
 import os
 import signal
 import sys
@@ -37,6 +38,12 @@ class Teardown:
     then ends it with ``os._exit`` after flushing stdout and stderr. ``urgent()`` (a signal came)
     shortens every later deadline to ``urgent_deadline_s``. ``deadline_s``: each step's, by
     default :data:`TEARDOWN_DEADLINE_S`.
+
+    A step can block while holding the GIL (seen: Fast DDS spinning in
+    ``DomainParticipant::set_listener`` inside rclpy's node destruction, 20 minutes at one core,
+    after a SIGINT); then no Python code runs again, deadlines included. :meth:`arm_backstop`
+    covers that case with ``alarm(2)``: SIGALRM's default action ends the process in the kernel,
+    without the GIL, after the whole teardown's time.
     """
 
     def __init__(self, deadline_s=None, warn=None, urgent=None, urgent_deadline_s=1.0):
@@ -81,8 +88,17 @@ class Teardown:
             self.warn(f'warning: {name} failed: {errors[0]!r}')
         return True
 
+    def arm_backstop(self, seconds):
+        """End the process (SIGALRM, by the kernel) unless :meth:`exit` comes within ``seconds``.
+
+        Call it from the main thread before the first step.
+        """
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(max(1, math.ceil(seconds)))
+
     def exit(self, status):
         """Return ``status``, or end the process with it now if a step blocked."""
+        signal.alarm(0)   # the teardown came to its end: no backstop needed
         if self.blocked:
             for stream in (sys.stdout, sys.stderr):
                 try:
@@ -147,6 +163,7 @@ def run_node(node_class, args=None, prog=None):
         # Each step with a deadline: a node stuck in rclpy's shutdown still exits (a second
         # SIGINT or SIGTERM shortens the deadlines to 1 s).
         teardown = Teardown(urgent=lambda: len(stop) > 1)
+        teardown.arm_backstop(3 * teardown.deadline_s + 5.0)
         if executor is not None:
             teardown.run('executor shutdown', executor.shutdown)
         if node is not None:

@@ -364,35 +364,55 @@ class ProcessGraph:
                 return True
         return False
 
+    def _groups_alive(self):
+        """Return the process groups (one per node, led by its first process) with a member.
+
+        The whole group, not its leader: under ``--prefix`` the leader is the prefix command
+        (``/usr/bin/time``, ``ip netns exec``), which can die first and leave the node behind.
+        """
+        for process in self.processes.values():
+            process.poll()   # reap a dead leader: a zombie still counts as a member
+        alive = []
+        for process in self.processes.values():
+            try:
+                os.killpg(process.pid, 0)
+                alive.append(process.pid)
+            except ProcessLookupError:
+                pass
+            except PermissionError:
+                alive.append(process.pid)
+        return alive
+
     def stop(self, timeout_s=5.0):
-        """Stop every node: SIGINT, then SIGTERM, then SIGKILL; never leaves orphans."""
-        alive = [p for p in self.processes.values() if p.poll() is None]
+        """Stop every node: SIGINT, then SIGTERM, then SIGKILL; never leaves orphans.
+
+        Each signal goes to each node's whole process group, for as long as it has a member.
+        """
+        alive = self._groups_alive()
         for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0),
                           (signal.SIGKILL, 2.0)):
-            for process in alive:
+            for group in alive:
                 try:
-                    os.killpg(process.pid, sig)
+                    os.killpg(group, sig)
                 except ProcessLookupError:
                     pass
             deadline = time.monotonic() + wait
             while alive and time.monotonic() < deadline:
-                alive = [p for p in alive if p.poll() is None]
                 time.sleep(0.02)
+                alive = [g for g in self._groups_alive() if g in alive]
             if not alive:
                 break
         for process in self.processes.values():
             if process.poll() is None:
                 process.wait(timeout=5.0)
 
-
     def kill_all(self):
         """SIGKILL every node's process group at once (a teardown that ran out of time)."""
-        for process in self.processes.values():
-            if process.poll() is None:
-                try:
-                    os.killpg(process.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
+        for group in self._groups_alive():
+            try:
+                os.killpg(group, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
         for process in self.processes.values():
             try:
                 process.wait(timeout=2.0)

@@ -640,6 +640,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
                                started, ended, startup_limit)
         status = report(args, scenario, model, *results, results[0]['failure'])
     finally:   # whatever happened above: no process of the graph is left behind
+        # The graph's stop (15 s), then four steps: past them, the kernel ends this process.
+        teardown.arm_backstop(15.0 + 4 * teardown.deadline_s + 10.0)
         # ProcessGraph.stop: SIGINT, 5 s, SIGTERM, 2 s, SIGKILL, 2 s; then kill what is left.
         if not teardown.run('graph stop', graph.stop, deadline_s=15.0) and \
                 hasattr(graph, 'kill_all'):

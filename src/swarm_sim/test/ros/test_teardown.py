@@ -93,3 +93,35 @@ def test_node_whose_rclpy_shutdown_never_returns_exits_within_the_deadline(tmp_p
     assert 'Traceback' not in output, output
     with pytest.raises(ProcessLookupError):
         os.kill(process.pid, 0)
+
+
+GIL_HOLDER = '''
+import ctypes
+from swarm_sim.ros.lifecycle import Teardown
+
+teardown = Teardown(deadline_s=0.5)
+teardown.arm_backstop(2.0)
+print('blocking', flush=True)
+# libc's sleep through ctypes.PyDLL keeps the GIL, as Fast DDS's spin in rclpy's node
+# destruction did: the deadline's thread.join never wakes again.
+teardown.run('holds the GIL', lambda: ctypes.PyDLL(None).sleep(60))
+print('not reached', flush=True)
+'''
+
+
+def test_a_step_that_blocks_holding_the_gil_is_ended_by_the_kernel_backstop():
+    started = time.monotonic()
+    result = subprocess.run([sys.executable, '-c', GIL_HOLDER], capture_output=True, text=True,
+                            timeout=30)
+    took = time.monotonic() - started
+    assert result.returncode == -signal.SIGALRM, (result.returncode, result.stderr)
+    assert 'blocking' in result.stdout and 'not reached' not in result.stdout
+    assert took < 10.0, took   # the 2 s backstop (plus the interpreter's start), not 60 s
+
+
+def test_a_teardown_that_ends_disarms_its_backstop():
+    teardown = Teardown(deadline_s=1.0)
+    teardown.arm_backstop(1.0)
+    assert teardown.run('quick', lambda: None)
+    assert teardown.exit(0) == 0
+    assert signal.alarm(0) == 0   # nothing left pending

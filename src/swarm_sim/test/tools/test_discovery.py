@@ -4,6 +4,7 @@ import xml.etree.ElementTree as ET
 
 from swarm_sim.tools.bringup import discovery_environment, LOCALHOST_PEERS
 
+
 NS = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
 
 
