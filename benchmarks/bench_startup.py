@@ -4,8 +4,9 @@ Flies short lockstep episodes with ``swarm_up`` (one process per node, and compo
 per flight, the summary's start-up figures: ``start_wait_s`` (from the bring-up's start to step
 1: every relay, controller and PID ready, step 0 answered), ``startup.ready_s`` and who was last,
 whether every drone flew on its controller, and the flight's real-time factor. One process per
-node runs each node under ``/usr/bin/time`` (``--prefix``), so the JSON also says how many CPU
-seconds each kind of node spent over its life (almost all of it start-up in a short episode)::
+node runs each node under a shell that reports its CPU time (``--prefix``), so the JSON also says
+how many CPU seconds each kind of node spent over its life (most of it start-up in a short
+episode)::
 
     python benchmarks/bench_startup.py --drones 5 20 50 --json benchmarks/startup.json
     python benchmarks/bench_startup.py --drones 20 --modes processes --repeats 3
@@ -28,7 +29,8 @@ import time
 
 
 ROLE = re.compile(r'(?:drone\d+_)?(\w+?)\.log$')
-CPU = re.compile(r'CPU:([\d.]+):([\d.]+)')
+# `times` prints the shell's own user and system time, then its children's: the node's.
+CPU = re.compile(r'\d+m[\d.]+s \d+m[\d.]+s\n(\d+)m([\d.]+)s (\d+)m([\d.]+)s')
 
 
 def cpu_by_role(log_dir):
@@ -38,7 +40,9 @@ def cpu_by_role(log_dir):
         found = CPU.search(path.read_text(errors='replace'))
         if found:
             role = ROLE.search(path.name).group(1)
-            roles.setdefault(role, []).append(float(found[1]) + float(found[2]))
+            minutes_user, user, minutes_sys, system = found.groups()
+            roles.setdefault(role, []).append(
+                60 * int(minutes_user) + float(user) + 60 * int(minutes_sys) + float(system))
     return roles
 
 
@@ -49,7 +53,9 @@ def fly(n, mode, duration, out):
     if mode == 'composed':
         command.append('--compose')
     else:
-        command += ['--prefix', '*=/usr/bin/time -f CPU:%U:%S']
+        # bash reports its child's CPU time once the node exited; it ignores the stop's SIGINT
+        # and SIGTERM itself (/usr/bin/time dies at the SIGTERM of a slow stop, unprinted).
+        command += ['--prefix', '*=bash -c \'trap "" INT TERM; "$@"; times\' cpu']
     started = time.monotonic()
     result = subprocess.run(command, capture_output=True, text=True, timeout=1800)
     wall = time.monotonic() - started

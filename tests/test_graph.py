@@ -211,6 +211,7 @@ def test_a_controller_not_up_within_the_startup_timeout_fails_the_run_before_ste
     (['--scenario', 'no_such_scenario'], "scenario 'no_such_scenario' not found"),
     (['--model', 'no_such_model'], 'no_such_model'),
     (['--noise', '-0.5'], '--noise -0.5'),
+    (['--drones', '100'], '100 drones as one process per node start 302 processes'),
 ])
 def test_bad_input_is_one_line_and_starts_nothing(tmp_path, args, message):
     out = tmp_path / 'run'

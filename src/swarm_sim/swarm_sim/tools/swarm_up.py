@@ -49,6 +49,12 @@ from swarm_sim.tools.run_output import prepare_output_dir, write_run_folder
 SIM_DEATH_GRACE_S = 6.0
 
 
+#: One process per node starts at most this many node processes per CPU core unless
+#: ``--startup-timeout`` is given. Measured on 2 cores (benchmarks/startup.json, 2026-12-22):
+#: N = 20 (62 processes, 31 per core) was ready in 58-65 s, N = 50 (152) was not within 180 s.
+PROCESSES_PER_CORE = 32
+
+
 class UsageError(Exception):
     """Bad command line or configuration: one line for the user, exit status 2."""
 
@@ -199,6 +205,16 @@ def _check_args(args):
         scenario = load_scenario(path, overrides)
     except (FileNotFoundError, ValueError) as error:
         raise UsageError(str(error)) from None
+    cores = len(os.sched_getaffinity(0))
+    processes = 3 * scenario.n_drones + 2
+    if args.transport == 'ros' and not args.compose and args.startup_timeout is None and \
+            processes > PROCESSES_PER_CORE * cores:
+        raise UsageError(
+            f'{scenario.n_drones} drones as one process per node start {processes} processes '
+            f'on {cores} cores, over {PROCESSES_PER_CORE} a core: on 2 cores 20 drones took '
+            'about a minute to be ready and 50 were not within 3 minutes '
+            '(benchmarks/startup.json); fly them with --compose (50 drones ready in 7 s), or '
+            'give --startup-timeout S to try anyway')
     if args.params_file is not None:
         if args.transport == 'inproc':
             raise UsageError('--params-file applies to the ROS graph: drop --transport inproc')
