@@ -10,6 +10,7 @@ episode)::
 
     python benchmarks/bench_startup.py --drones 5 20 50 --json benchmarks/startup.json
     python benchmarks/bench_startup.py --drones 20 --modes processes --repeats 3
+    python benchmarks/bench_startup.py --drones 50 --modes processes --startup-timeout 180
 
 The JSON is written after every flight (atomically), so an interrupted run keeps what it
 measured.
@@ -46,10 +47,12 @@ def cpu_by_role(log_dir):
     return roles
 
 
-def fly(n, mode, duration, out):
+def fly(n, mode, duration, out, startup_timeout=None):
     """Fly one episode; return its row."""
     command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
                str(out), '--drones', str(n), '--duration', str(duration)]
+    if startup_timeout is not None:
+        command += ['--startup-timeout', str(startup_timeout)]
     if mode == 'composed':
         command.append('--compose')
     else:
@@ -93,6 +96,10 @@ def main(argv=None):
     parser.add_argument('--repeats', type=int, default=1)
     parser.add_argument('--duration', type=float, default=2.0,
                         help='episode length [s sim time]; start-up does not depend on it')
+    parser.add_argument('--startup-timeout', type=float, default=None,
+                        help="swarm_up's --startup-timeout; given, one process per node is tried "
+                             'beyond 32 processes a core (N = 50: 180 tries what the 2026-12-22 '
+                             'figures tried)')
     parser.add_argument('--json', type=Path, help='write the rows here (after every flight)')
     args = parser.parse_args(argv)
     rows = []
@@ -100,7 +107,8 @@ def main(argv=None):
         for n in args.drones:
             for mode in args.modes:
                 for k in range(args.repeats):
-                    row = fly(n, mode, args.duration, Path(tmp) / f'{mode}{n}_{k}')
+                    row = fly(n, mode, args.duration, Path(tmp) / f'{mode}{n}_{k}',
+                              args.startup_timeout)
                     rows.append(row)
                     print(f"N={n:3d} {mode:9s} start-up {row['start_wait_s']} s, exit "
                           f"{row['exit_code']}, every drone on its controller "
