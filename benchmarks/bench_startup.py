@@ -28,6 +28,8 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 
 ROLE = re.compile(r'(?:drone\d+_)?(\w+?)\.log$')
 # `times` prints the shell's own user and system time, then its children's: the node's.
@@ -47,10 +49,10 @@ def cpu_by_role(log_dir):
     return roles
 
 
-def fly(n, mode, duration, out, startup_timeout=None):
+def fly(n, mode, duration, out, startup_timeout=None, clock='lockstep'):
     """Fly one episode; return its row."""
     command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
-               str(out), '--drones', str(n), '--duration', str(duration)]
+               str(out), '--drones', str(n), '--duration', str(duration), '--clock', clock]
     if startup_timeout is not None:
         command += ['--startup-timeout', str(startup_timeout)]
     if mode == 'composed':
@@ -67,7 +69,8 @@ def fly(n, mode, duration, out, startup_timeout=None):
     startup = s.get('startup') or {}
     cpu = cpu_by_role(Path(out) / 'logs') if mode == 'processes' else {}
     return {
-        'drones': n, 'mode': mode, 'exit_code': result.returncode, 'wall_s': round(wall, 2),
+        'drones': n, 'mode': mode, 'clock': clock, 'exit_code': result.returncode,
+        'wall_s': round(wall, 2),
         'start_wait_s': s.get('start_wait_s'), 'ready_s': startup.get('ready_s'),
         'step0_s': startup.get('step0_s'), 'last_ready': startup.get('last_ready'),
         'not_ready': len(startup.get('not_ready', [])),
@@ -100,15 +103,24 @@ def main(argv=None):
                         help="swarm_up's --startup-timeout; given, one process per node is tried "
                              'beyond 32 processes a core (N = 50: 180 tries what the 2026-12-22 '
                              'figures tried)')
+    parser.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep')
     parser.add_argument('--json', type=Path, help='write the rows here (after every flight)')
     args = parser.parse_args(argv)
-    rows = []
+    rows, flown = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.drones:
             for mode in args.modes:
                 for k in range(args.repeats):
-                    row = fly(n, mode, args.duration, Path(tmp) / f'{mode}{n}_{k}',
-                              args.startup_timeout)
+                    out = Path(tmp) / f'{mode}{n}_{k}'
+                    row = fly(n, mode, args.duration, out, args.startup_timeout, args.clock)
+                    # Lockstep: the same flight whether one process per node or composed.
+                    states = out / 'states.npz'
+                    if states.exists():
+                        flown[mode, n, k] = np.load(states)['position']
+                    if args.clock == 'lockstep' and ('processes', n, k) in flown and \
+                            ('composed', n, k) in flown:
+                        row['identical_to_composed'] = bool(np.array_equal(
+                            flown['processes', n, k], flown['composed', n, k]))
                     rows.append(row)
                     print(f"N={n:3d} {mode:9s} start-up {row['start_wait_s']} s, exit "
                           f"{row['exit_code']}, every drone on its controller "
