@@ -25,6 +25,7 @@
             <topic>/drone2/motor_rpm</topic>
             <topic>/drone3/motor_rpm</topic>
             <topic>/drone4/motor_rpm</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <services reply="ALLOW">
             <service>/swarm/reset</service>
@@ -75,6 +76,7 @@
             <topic>/drone0/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -101,6 +103,7 @@
             <topic>/drone0/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -128,6 +131,7 @@
             <topic>/drone0/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -156,6 +160,7 @@
             <topic>/drone1/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -182,6 +187,7 @@
             <topic>/drone1/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -209,6 +215,7 @@
             <topic>/drone1/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -237,6 +244,7 @@
             <topic>/drone2/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -263,6 +271,7 @@
             <topic>/drone2/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -290,6 +299,7 @@
             <topic>/drone2/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -318,6 +328,7 @@
             <topic>/drone3/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -344,6 +355,7 @@
             <topic>/drone3/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -371,6 +383,7 @@
             <topic>/drone3/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -399,6 +412,7 @@
             <topic>/drone4/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -425,6 +439,7 @@
             <topic>/drone4/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -452,6 +467,7 @@
             <topic>/drone4/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -510,6 +526,7 @@
             <topic>/rosout</topic>
             <topic>/swarm/events</topic>
             <topic>/swarm/metrics</topic>
+            <topic>/swarm/ready</topic>
             <topic>/swarm/states</topic>
             <topic>/swarm/world</topic>
           </topics>
@@ -602,6 +619,7 @@
             <topic>/drone2/motor_rpm</topic>
             <topic>/drone3/motor_rpm</topic>
             <topic>/drone4/motor_rpm</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <services reply="ALLOW">
             <service>/swarm/reset</service>
@@ -644,6 +662,7 @@
             <topic>/drone0/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -666,6 +685,7 @@
             <topic>/drone0/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -689,6 +709,7 @@
             <topic>/drone0/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -713,6 +734,7 @@
             <topic>/drone1/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -735,6 +757,7 @@
             <topic>/drone1/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -758,6 +781,7 @@
             <topic>/drone1/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -782,6 +806,7 @@
             <topic>/drone2/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -804,6 +829,7 @@
             <topic>/drone2/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -827,6 +853,7 @@
             <topic>/drone2/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -851,6 +878,7 @@
             <topic>/drone3/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -873,6 +901,7 @@
             <topic>/drone3/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -896,6 +925,7 @@
             <topic>/drone3/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -920,6 +950,7 @@
             <topic>/drone4/observed_world</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -942,6 +973,7 @@
             <topic>/drone4/cmd_vel</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -965,6 +997,7 @@
             <topic>/drone4/motor_rpm</topic>
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
+            <topic>/swarm/ready</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/clock</topic>
@@ -1019,6 +1052,7 @@
             <topic>/rosout</topic>
             <topic>/swarm/events</topic>
             <topic>/swarm/metrics</topic>
+            <topic>/swarm/ready</topic>
             <topic>/swarm/states</topic>
             <topic>/swarm/world</topic>
           </topics>

@@ -361,7 +361,8 @@ class Supervisor:
         self.flags = SwarmState
         # Steps each drone flew on its PID's failsafe, on a late setpoint, with stopped rotors
         # (the states' flags: sim time, so a lockstep run counts the same whatever the load),
-        # and the first step of each.
+        # and its first step on the failsafe or with stopped rotors (a late setpoint is normal
+        # in real time: a controller tick that came a PID period late).
         self.failsafe_steps = np.zeros(n, dtype=np.int64)
         self.late_setpoint_steps = np.zeros(n, dtype=np.int64)
         self.stopped_steps = np.zeros(n, dtype=np.int64)
@@ -437,7 +438,7 @@ class Supervisor:
         self.failsafe_steps += failsafe
         self.late_setpoint_steps += late
         self.stopped_steps += stopped
-        self.first_uncontrolled[(self.first_uncontrolled < 0) & (failsafe | late | stopped)] = k
+        self.first_uncontrolled[(self.first_uncontrolled < 0) & (failsafe | stopped)] = k
         self.last_step = k
         self.metrics.add_state(state.time, state.position[order],
                                score=k % self.score_every == 0)
