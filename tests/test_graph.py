@@ -207,6 +207,20 @@ def test_a_controller_not_up_within_the_startup_timeout_fails_the_run_before_ste
     assert summary['sim_time_s'] == 0.0 and summary['start_wait_s'] is None
 
 
+def test_a_node_that_dies_during_start_up_fails_the_run_at_once_naming_it(tmp_path):
+    """Drone 1's controller exits at start (its prefix is ``false``): no waiting out the
+    start-up limit, one line naming the node, exit 1, nothing flown."""
+    started = time.monotonic()
+    result, summary, _ = swarm_up(tmp_path, '--drones', '2', '--prefix',
+                                  '/drone1/controller=false', timeout=120)
+    took = time.monotonic() - started
+    assert result.returncode == 1
+    assert 'node /drone1/controller died during start-up (exit code 1), before step 0; ' \
+        'nothing flew' in result.stderr, result.stderr[-3000:]
+    assert not summary['completed'] and summary['sim_time_s'] == 0.0
+    assert took < 30.0, took   # not the 36 s start-up limit of 2 drones
+
+
 @pytest.mark.parametrize('args, message', [
     (['--scenario', 'no_such_scenario'], "scenario 'no_such_scenario' not found"),
     (['--model', 'no_such_model'], 'no_such_model'),

@@ -625,13 +625,20 @@ def run_ros(args, scenario_file, scenario, model, reward):
                     progress.log(f'restarted {spec.label} (restart '
                                  f'{graph.restarts[spec]} of at most {args.respawn})',
                                  always=True)
+                elif supervisor.first_state_wall is None and failure is None:
+                    # Before step 0 its drone cannot become ready: waiting out the start-up
+                    # limit would only hide the cause.
+                    failure = (f'node {spec.label} died during start-up (exit code {code}), '
+                               f'before step 0; nothing flew; see its log in '
+                               f'{Path(args.output) / "logs"}')
             if failure:
-                # Let the nodes notice the silence themselves, as they would on drones with no
-                # supervisor; then stop them.
-                dead = {d['node'] for d in deaths}
-                _wait_until_silence_reported(
-                    executor, supervisor,
-                    [s.label for s in specs if not s.is_simulator and s.label not in dead])
+                if supervisor.first_state_wall is not None:
+                    # Let the nodes notice the silence themselves, as they would on drones with
+                    # no supervisor; then stop them.
+                    dead = {d['node'] for d in deaths}
+                    _wait_until_silence_reported(
+                        executor, supervisor,
+                        [s.label for s in specs if not s.is_simulator and s.label not in dead])
                 break
             if supervisor.first_state_wall is None and now - started > startup_limit:
                 failure = (f'not ready within {startup_limit:g} s (--startup-timeout): '
