@@ -200,25 +200,28 @@ def test_a_controller_not_up_within_the_startup_timeout_fails_the_run_before_ste
     result, summary, states = swarm_up(tmp_path, '--drones', '2', '--startup-timeout', '12',
                                        '--prefix', late, timeout=120)
     assert result.returncode == 1
+    # Drone 1's stack is named; on a slow day drone 0's nodes may still be starting at 12 s too
+    # (a wall-clock limit), so they may be named as well: what must hold is that the late ones are.
     stack = ['/drone1/noise_relay', '/drone1/controller', '/drone1/pid']
-    assert f'not ready within 12 s (--startup-timeout): {", ".join(stack)}; nothing flew' in \
-        result.stderr, result.stderr[-3000:]
-    assert not summary['completed'] and summary['startup']['not_ready'] == stack
+    line = next((text for text in result.stderr.splitlines() if 'not ready within 12 s' in text),
+                '')
+    assert '(--startup-timeout): ' in line and 'nothing flew' in line, result.stderr[-3000:]
+    assert all(name in line for name in stack), line
+    assert not summary['completed'] and set(stack) <= set(summary['startup']['not_ready'])
     assert summary['sim_time_s'] == 0.0 and summary['start_wait_s'] is None
 
 
 def test_a_node_that_dies_during_start_up_fails_the_run_at_once_naming_it(tmp_path):
     """Drone 1's controller exits at start (its prefix is ``false``): no waiting out the
     start-up limit, one line naming the node, exit 1, nothing flown."""
-    started = time.monotonic()
     result, summary, _ = swarm_up(tmp_path, '--drones', '2', '--prefix',
                                   '/drone1/controller=false', timeout=120)
-    took = time.monotonic() - started
+    # The failure is the death, not the start-up limit (which would say "not ready within").
     assert result.returncode == 1
     assert 'node /drone1/controller died during start-up (exit code 1), before step 0; ' \
         'nothing flew' in result.stderr, result.stderr[-3000:]
     assert not summary['completed'] and summary['sim_time_s'] == 0.0
-    assert took < 30.0, took   # not the 36 s start-up limit of 2 drones
+    assert 'not ready within' not in result.stderr
 
 
 @pytest.mark.parametrize('args, message', [

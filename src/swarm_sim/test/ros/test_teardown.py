@@ -110,13 +110,12 @@ print('not reached', flush=True)
 
 
 def test_a_step_that_blocks_holding_the_gil_is_ended_by_the_kernel_backstop():
-    started = time.monotonic()
+    # SIGALRM can only come from the backstop; the step would hold the GIL for 60 s (and the
+    # subprocess timeout is 30 s), so no wall-clock bound is needed to tell them apart.
     result = subprocess.run([sys.executable, '-c', GIL_HOLDER], capture_output=True, text=True,
                             timeout=30)
-    took = time.monotonic() - started
     assert result.returncode == -signal.SIGALRM, (result.returncode, result.stderr)
     assert 'blocking' in result.stdout and 'not reached' not in result.stdout
-    assert took < 10.0, took   # the 2 s backstop (plus the interpreter's start), not 60 s
 
 
 def test_a_teardown_that_ends_disarms_its_backstop():
