@@ -85,10 +85,10 @@ def fly(n, mode, duration, out, startup_timeout=None, clock='lockstep'):
 
 
 def write_json(path, data):
-    fd, tmp = tempfile.mkstemp(dir=Path(path).parent, suffix='.tmp')
-    with os.fdopen(fd, 'w') as f:
-        json.dump(data, f, indent=1)
-    os.replace(tmp, path)
+    """Write ``data`` to ``path`` atomically (the run folder's writer)."""
+    from swarm_sim.tools.run_output import _atomic_write
+
+    _atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(data, indent=1)))
 
 
 def main(argv=None):
