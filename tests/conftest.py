@@ -11,7 +11,30 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'swarm_sim' / 'test'))
 
 
+#: The marker of a test that runs alone, after the others (scripts/test's second phase).
+SERIAL = ('serial: flies on the wall clock, or measures under a load it sets itself; '
+          'scripts/test runs it alone, after the tests that run side by side')
+
+
+def _worker_domain():
+    """Give this pytest-xdist worker a ROS_DOMAIN_ID of its own (gw<K> takes the K-th id of
+    SWARM_WORKER_DOMAIN_IDS, claimed by scripts/test), so two workers' graphs never meet."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER')
+    if worker is None:
+        return
+    ids = os.environ.get('SWARM_WORKER_DOMAIN_IDS', '').split()
+    index = int(worker.removeprefix('gw'))
+    if index >= len(ids):
+        raise pytest.UsageError(
+            f'pytest-xdist worker {worker} has no ROS_DOMAIN_ID of its own '
+            f'(SWARM_WORKER_DOMAIN_IDS holds {len(ids)}): run the system tests with '
+            './scripts/test, which claims one per worker')
+    os.environ['ROS_DOMAIN_ID'] = ids[index]
+
+
 def pytest_configure(config):
+    config.addinivalue_line('markers', SERIAL)
+    _worker_domain()
     try:
         from ament_index_python.packages import get_package_share_directory
 

@@ -15,6 +15,10 @@ from sim_clock import SimClock  # tests/sim_clock.py
 PID_HZ = ff.PID_HZ
 
 
+#: Real-time fault flights (and lockstep ones whose step timeout is wall-clock): alone.
+pytestmark = pytest.mark.serial
+
+
 @pytest.fixture
 def sim_clock():
     """The simulator's /clock, followed from before the test starts its swarm."""

@@ -60,12 +60,14 @@ def flights(tmp_path_factory):
     return runs
 
 
+@pytest.mark.xdist_group('graph_flights')   # one worker flies the four flights once
 @pytest.mark.parametrize('controller', ['gnn', 'boids'])
 @pytest.mark.parametrize('mode', ['processes', 'composed'])
 def test_swarm_reaches_the_goal_without_collisions(flights, controller, mode):
     assert_reached_goal_safely(*flights[controller, mode])
 
 
+@pytest.mark.xdist_group('graph_flights')   # one worker flies the four flights once
 @pytest.mark.parametrize('controller', ['gnn', 'boids'])
 def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, controller,
                                                                      tmp_path):
@@ -103,6 +105,7 @@ def test_default_gnn_flies_generated_scenarios_without_contact(tmp_path, offset)
     assert summary['drones_at_goal'] == scenario.n_drones
 
 
+@pytest.mark.xdist_group('graph_flights')   # one worker flies the four flights once
 def test_run_folder_has_the_documented_summary_keys(flights):
     from swarm_sim.tools.run_output import SUMMARY_KEYS
 
@@ -112,6 +115,7 @@ def test_run_folder_has_the_documented_summary_keys(flights):
     assert len(summary['per_drone']) == 5 and len(summary['final_goal_distance_m']) == 5
 
 
+@pytest.mark.serial   # its step waits out a dead controller on the wall clock
 def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
     out = tmp_path / 'run'
     command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--output',
@@ -165,6 +169,7 @@ def test_killed_controller_hovers_and_the_others_fly_on(tmp_path):
     assert summary['collisions'] == 0
 
 
+@pytest.mark.serial   # it sets its own load
 def test_twelve_drones_one_process_per_node_beside_a_busy_process_all_fly_as_composed(tmp_path):
     """N = 12, one process per node (39 participants: past rmw LOCALHOST's 32 peer ports) and a
     busy process on one of the 2 cores: every drone's flight stack is ready before step 0,
@@ -364,6 +369,7 @@ def test_process_graph_stops_a_node_whose_prefix_command_exited_first(tmp_path):
         os.killpg(leader.pid, 0)
 
 
+@pytest.mark.serial   # real time, stopped at 2 s of sim time
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['sigint', 'sigterm'])
 def test_ctrl_c_stops_the_swarm_and_keeps_a_complete_run_folder(tmp_path, sig):
     """SIGINT (Ctrl-C) or SIGTERM mid-flight: one error line, exit 1, the run folder kept."""
@@ -416,6 +422,7 @@ def _assert_complete_run_folder(out, steps):
     assert (out / 'trajectory.png').stat().st_size > 0
 
 
+@pytest.mark.serial   # it bounds the exit in seconds
 def test_blocked_teardown_exits_within_its_deadline_with_the_run_folder_written(tmp_path):
     out = tmp_path / 'run'
     result = subprocess.run([sys.executable, '-c', STUCK_SWARM_UP, '3', '--output', str(out),
@@ -432,6 +439,7 @@ def test_blocked_teardown_exits_within_its_deadline_with_the_run_folder_written(
     assert not pgrep('--ros-args -r __ns:='), 'node processes left behind'
 
 
+@pytest.mark.serial   # it bounds the exit in seconds
 def test_sigterm_during_a_blocked_teardown_ends_swarm_up_and_its_nodes_in_seconds(tmp_path):
     out = tmp_path / 'run'
     process = subprocess.Popen([sys.executable, '-c', STUCK_SWARM_UP, '120', '--output',

@@ -30,7 +30,8 @@ GOAL = np.array([3.0, 3.0])
 PID_HZ = 40   # rows of states.npz per second
 DURATION_S = 16.0
 REASON = unavailable()
-pytestmark = pytest.mark.skipif(REASON is not None, reason=f'several hosts: {REASON}')
+pytestmark = [pytest.mark.skipif(REASON is not None, reason=f'several hosts: {REASON}'),
+              pytest.mark.xdist_group('netns')]   # the module's hosts, made once
 SPREAD = [('/drone[01]/*', 1), ('/drone[23]/*', 2), ('/drone4/*', 3)]
 
 
@@ -85,6 +86,7 @@ def test_drone_behind_a_slow_lossy_link_reaches_the_goal_bit_for_bit_as_in_one_p
     assert_reached_the_goal_as_in_one_process(summary, positions, one_process)
 
 
+@pytest.mark.serial   # real time: how its ticks arrive depends on the load
 def test_real_time_flight_across_hosts_completes_and_every_drone_flies_most_of_the_way(
         tmp_path):
     """Real time, on hosts of its own (clean links): what holds whatever the ticks' timing.

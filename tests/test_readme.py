@@ -221,9 +221,26 @@ class Probe:
 BLOCKS = (readme_blocks() + readme_blocks(ROOT / 'docs' / 'results.md')
           + readme_blocks(ROOT / 'docs' / 'generalization.md')
           + readme_blocks(ROOT / 'docs' / 'noise.md') + readme_blocks(ROOT / 'docs' / 'live.md'))
-_RAN = set()   # commands run by an earlier block (./scripts/demo is in two)
-CASES = [pytest.param(kind, commands, id=f'block{index}-{kind.replace(" ", "-")}')
-         for index, (kind, commands) in enumerate(BLOCKS)]
+#: Blocks that fly in real time (the live block, the nodes started by hand) run alone.
+SERIAL_KINDS = ('one script', 'nodes that fly together')
+
+
+def earlier_commands(blocks):
+    """Return, per block, the commands of the command blocks before it (./scripts/demo is in
+    two): such a command runs in the first block that has it. Known before any block runs, so
+    the blocks may run in any order, on any pytest-xdist worker."""
+    seen, earlier = set(), []
+    for kind, commands in blocks:
+        earlier.append(frozenset(seen))
+        if kind == 'commands':
+            seen.update(commands)
+    return earlier
+
+
+CASES = [pytest.param(kind, commands, earlier, id=f'block{index}-{kind.replace(" ", "-")}',
+                      marks=[pytest.mark.serial] if kind in SERIAL_KINDS else [])
+         for index, ((kind, commands), earlier)
+         in enumerate(zip(BLOCKS, earlier_commands(BLOCKS), strict=True))]
 
 
 def test_the_readme_has_its_setup_line_and_blocks():
@@ -241,8 +258,8 @@ def test_the_readme_is_a_newcomers_page_whose_links_resolve():
     assert not missing, missing
 
 
-@pytest.mark.parametrize('kind, commands', CASES)
-def test_readme_block_runs_as_written(kind, commands, tmp_path):
+@pytest.mark.parametrize('kind, commands, earlier', CASES)
+def test_readme_block_runs_as_written(kind, commands, earlier, tmp_path):
     commands = [c for c in commands if c != SETUP_LINE]
     skipped = [c for c in commands if excluded(c)]
     commands = [c for c in commands if not excluded(c)]
@@ -253,10 +270,9 @@ def test_readme_block_runs_as_written(kind, commands, tmp_path):
     if kind == 'commands':
         lines, dry_runs = [], 0
         for command in commands:
-            if command in _RAN and not command.startswith('mkdir '):   # folders: per block
+            if command in earlier and not command.startswith('mkdir '):   # folders: per block
                 print(f'ran above: {command}')
                 continue
-            _RAN.add(command)
             dry_runs += bool(flown_elsewhere(command))
             if flown_elsewhere(command):
                 print(f'--dry-run: {command}: flown by {flown_elsewhere(command)}')

@@ -123,6 +123,10 @@ BAD_INPUT = {
 SUBSCRIBING_BAD_INPUT = [command for command in BAD_INPUT if '--qos-durability' in command]
 
 
+#: The graph behind these commands flies in real time, and `topic hz` measures its rate: alone.
+pytestmark = pytest.mark.serial
+
+
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     """The running relay and publisher; yields once the relay passes the truth on."""

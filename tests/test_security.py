@@ -92,6 +92,9 @@ rclpy.try_shutdown(context=context)
     return Path(paths.pop())
 
 
+pytestmark = pytest.mark.xdist_group('security')   # the module's fixture, found once
+
+
 @pytest.fixture(scope='module')
 def fast_dds_library():
     path = loaded_fast_dds_library()

@@ -193,3 +193,99 @@ swarm_shell_domain_id() {
   echo 'error: no free ROS_DOMAIN_ID between 1 and 100; export one and source again' >&2
   return 1
 }
+
+# Claims a ROS_DOMAIN_ID for each pytest-xdist worker of the system tests beyond the first (which
+# takes the run's own, ROS_DOMAIN_ID: claim that first) and exports the worker ids, the run's
+# first, as SWARM_WORKER_DOMAIN_IDS; tests/conftest.py gives worker gw<K> the K-th.
+swarm_claim_worker_domains() {
+  local workers=$1 ids=("$ROS_DOMAIN_ID") id fd
+  for id in $(seq 1 100 | shuf); do
+    [ "${#ids[@]}" -lt "$workers" ] || break
+    [ "$id" = "$ROS_DOMAIN_ID" ] && continue
+    exec {fd}>>"/tmp/swarm-stack-domain-$id.lock" || continue
+    if flock -n "$fd"; then
+      ids+=("$id")
+    else
+      exec {fd}>&-
+    fi
+  done
+  if [ "${#ids[@]}" -lt "$workers" ]; then
+    echo "error: only ${#ids[@]} free ROS_DOMAIN_IDs for $workers test workers; retry later" \
+      'or set SWARM_TEST_WORKERS=1' >&2
+    return 1
+  fi
+  export SWARM_WORKER_DOMAIN_IDS="${ids[*]}"
+}
+
+# The number of pytest-xdist workers for the system tests: SWARM_TEST_WORKERS, or the cores (at
+# most 4: each worker flies graphs of a dozen processes).
+swarm_test_workers() {
+  local workers=${SWARM_TEST_WORKERS:-}
+  if [ -z "$workers" ]; then
+    workers=$(nproc 2>/dev/null || echo 1)
+    [ "$workers" -le 4 ] || workers=4
+  fi
+  case "$workers" in
+    '' | *[!0-9]* | 0) swarm_die "SWARM_TEST_WORKERS must be a whole number of at least 1" \
+      "(got '$workers')" ;;
+  esac
+  echo "$workers"
+}
+
+# The system tests (tests/) run in two phases, each with its own JUnit file beside the final one,
+# $XML: first the tests that can share the machine, side by side on the workers of
+# swarm_test_workers (pytest-xdist, one ROS_DOMAIN_ID each: claim them with
+# swarm_claim_worker_domains), into "$XML.parallel"; then the ones marked `serial` (real-time
+# flights, tests that set their own load) in one process, into "$XML.serial". The names keep
+# $XML's path, so the pytest of either phase is found by it.
+#
+#   swarm_system_tests_phase parallel|serial XML [pytest arguments]
+#
+# A `-m` among the arguments would replace the phase's own. Returns pytest's status.
+swarm_system_tests_phase() {
+  local phase=$1 xml=$2 workers xdist=()
+  shift 2
+  rm -f "$xml" "$xml.$phase"
+  if [ "$phase" = parallel ]; then
+    workers=$(swarm_test_workers) || return 4
+    [ "$workers" -le 1 ] || xdist=(-n "$workers" --dist loadgroup)
+    swarm_log "system tests that share the machine, on $workers workers"
+    python -m pytest tests -q -rfE -p no:cacheprovider -m 'not serial' "${xdist[@]}" \
+      --junit-xml="$xml.parallel" "$@"
+  else
+    swarm_log "system tests that run alone (marked serial)"
+    python -m pytest tests -q -rfE -p no:cacheprovider -m serial --junit-xml="$xml.serial" "$@"
+  fi
+}
+
+# Writes XML from the two phases' files (only when both wrote one: a killed pytest wrote none,
+# and its run must not pass for complete) and returns the run's status from the phases':
+# 0, 1 (a test failed), 5 (no test ran in either), or that of a pytest that stopped (2, 3, 4, or
+# killed).
+#
+#   swarm_system_tests_result XML PARALLEL_STATUS SERIAL_STATUS
+swarm_system_tests_result() {
+  local xml=$1 parallel=$2 serial=$3 status
+  if python "$SWARM_ROOT/scripts/lib/junit_merge.py" "$xml" "$xml.parallel" "$xml.serial"; then
+    rm -f "$xml.parallel" "$xml.serial"
+  fi
+  for status in "$parallel" "$serial"; do
+    case "$status" in 0 | 1 | 5) ;; *) return "$status" ;; esac
+  done
+  if [ "$parallel" = 1 ] || [ "$serial" = 1 ]; then
+    return 1
+  fi
+  if [ "$parallel" = 5 ] && [ "$serial" = 5 ]; then
+    return 5
+  fi
+  return 0
+}
+
+# Both phases, one after the other, into XML: swarm_system_tests XML [pytest arguments].
+swarm_system_tests() {
+  local xml=$1 parallel=0 serial=0
+  shift
+  swarm_system_tests_phase parallel "$xml" "$@" || parallel=$?
+  swarm_system_tests_phase serial "$xml" "$@" || serial=$?
+  swarm_system_tests_result "$xml" "$parallel" "$serial"
+}
