@@ -26,8 +26,10 @@ def rows(folder):
 
 
 @pytest.mark.parametrize('command', [
-    ['noise-sweep', '--controllers', 'gnn_noise', 'gnn_noise+kf', 'gnn_noise+kf+shield', 'boids',
-     '--sigmas', '0', '0.6', '--trials', '2', '--duration', '4'],
+    # Noisy (the scale run below is noise-free): every filter and the shield, two trials so
+    # the trial seeds are compared too.
+    ['noise-sweep', '--controllers', 'gnn_noise', 'gnn_noise+imm', 'gnn_noise+kf+shield',
+     'boids', '--sigmas', '0.6', '--trials', '2', '--duration', '4'],
     ['scale', '--controllers', 'boids', '--drones', '6', '--scaled', 'gnn_scaled',
      '--scaled-drones', '7', '--trials', '1', '--duration', '4'],
 ], ids=['noise-sweep', 'scale'])
@@ -55,7 +57,8 @@ def test_controller_suffixes_parse_in_either_order():
     assert controller_spec('gnn_noise+kf+shield') == ('gnn+kf+shield', 'gnn_noise')
     assert controller_spec('gnn_noise+shield+kf') == ('gnn+kf+shield', 'gnn_noise')
     assert controller_spec('boids+shield') == ('boids+shield', 'default')
-    for text in ('gnn_noise+kf+kf', 'boids+ekf'):
+    assert controller_spec('gnn_robust+shield+imm') == ('gnn+imm+shield', 'gnn_robust')
+    for text in ('gnn_noise+kf+kf', 'boids+ekf', 'gnn_noise+kf+imm', 'gnn_noise+imm+kf'):
         with pytest.raises(argparse.ArgumentTypeError, match='unknown or repeated suffix'):
             controller_spec(text)
 

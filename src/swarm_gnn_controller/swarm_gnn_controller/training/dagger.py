@@ -62,6 +62,7 @@ class DaggerConfig:
     duration_s: float = 0.0    # episode length [s]; 0: the scenario's
     noise_sigmas: list = field(default_factory=lambda: [0.0])  # perception noise, in turn
     filter: bool = True        # filter noisy observations (Kalman, assuming the sigma)
+    filter_motion: str = 'cv'  # the filter's motion model: cv or imm (swarm_sim.core.perception)
     uncertainty: bool = False  # give the learner the filter's std per neighbour as an input
     size_per_sigma: float = 0.0  # [m per m of sigma] the expert's boid size grows with noise
     slow_per_sigma: float = 0.0  # [m/s per m of sigma] the expert's max speed falls with it
@@ -98,7 +99,11 @@ class DaggerConfig:
                            for x in sigmas)):
             raise ValueError(f'noise_sigmas must be a list of numbers >= 0, got {sigmas!r}')
         cfg.noise_sigmas = [float(x) for x in sigmas]
+        from swarm_sim.core.perception import MOTIONS
         from swarm_sim.core.safety import SafetyParams
+        if cfg.filter_motion not in MOTIONS:
+            raise ValueError(f"filter_motion must be one of {', '.join(MOTIONS)}, "
+                             f'got {cfg.filter_motion!r}')
         try:
             SafetyParams(**cfg.safety)
         except TypeError as error:
@@ -231,6 +236,7 @@ def fly_and_label(task):
                              SafetyParams() if cfg.label_shield else None)
     result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma),
                          filter_sigma=sigma if cfg.filter else 0.0,
+                         filter_motion=cfg.filter_motion,
                          safety=SafetyParams(**cfg.safety) if cfg.shield else None)
     m = result.metrics
     stats = {'seed': seed, 'sigma': sigma, 'n_drones': scenario.n_drones,
@@ -511,6 +517,9 @@ def build_parser() -> argparse.ArgumentParser:
                         '(at least a fifth of it is kept; default 0)')
     p.add_argument('--no-filter', dest='filter', action='store_false', default=None,
                    help='fly on the raw noisy observations (default: Kalman-filtered)')
+    p.add_argument('--filter-motion', choices=('cv', 'imm'), default=None,
+                   help="the filter's model of the other drones' motion: cv (default), or imm, "
+                        'the interacting multiple model filter (swarm_sim.core.perception)')
     p.add_argument('--shield', action='store_true', default=None,
                    help='fly with the safety shield after the learner')
     p.add_argument('--label-shield', action='store_true', default=None,

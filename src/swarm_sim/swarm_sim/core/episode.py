@@ -46,14 +46,15 @@ class EpisodeResult:
 
 
 def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
-                dead_controllers=(), filter_sigma=0.0, safety=None):
+                dead_controllers=(), filter_sigma=0.0, safety=None, filter_motion='cv'):
     """Fly one episode of ``scenario`` with ``policy`` on every drone; return EpisodeResult.
 
     ``noise`` is every relay's channel; ``seed`` (default: the scenario's) seeds the relays as
     the bring-up does; ``dead_controllers`` lists drones whose controller never answers (their
     PID failsafe holds position); ``filter_sigma`` > 0 runs each controller's observations
     through a :class:`swarm_sim.core.perception.ObservationFilter` assuming that noise (the
-    controller node's ``filter_sigma``); ``safety`` (:class:`swarm_sim.core.safety.SafetyParams`)
+    controller node's ``filter_sigma``; ``filter_motion`` its model of the other drones'
+    motion, ``'cv'`` or ``'imm'``); ``safety`` (:class:`swarm_sim.core.safety.SafetyParams`)
     shields every command (the controller node's ``safety_*`` parameters; default off).
 
     A ``policy`` with a ``see_truth`` method (a labelling policy for privileged imitation,
@@ -74,8 +75,8 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     ctrl_every = sc.pid_steps_per_ctrl
     max_step = round(sc.duration_s * sc.pid_hz)
     channels = [NoiseChannel(noise, seed, i) for i in ids]
-    pipelines = [DronePipeline(i, policy, filter_sigma, safety, loop.ctrl_max_speed)
-                 for i in ids]
+    pipelines = [DronePipeline(i, policy, filter_sigma, safety, loop.ctrl_max_speed,
+                               filter_motion=filter_motion) for i in ids]
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
     pids = [DronePid(pid_hz=sc.pid_hz) for _ in ids]
     metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,

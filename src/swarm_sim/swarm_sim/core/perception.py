@@ -8,6 +8,22 @@ velocity, both measured; white-acceleration process noise ``accel_sigma``), and,
 and each obstacle, a position filter with a small random walk (they do not move). The vertical
 axis passes unfiltered: the controllers use x and y only.
 
+Two motion models for the other drones (``motion``):
+
+- ``'cv'``: one constant-velocity filter, white-acceleration noise ``accel_sigma``. Its
+  uncertainty settles where the process noise and the measurements balance (about 0.35 m at
+  sigma 0.8 and 5 Hz), whether the neighbour moves or hovers.
+- ``'imm'``: an interacting multiple model filter (Blom and Bar-Shalom's IMM) of three models
+  per neighbour (``MODEL_NAMES``): manoeuvring (that constant-velocity model), steady flight
+  (constant velocity, little process noise, ``STEADY_SIGMA``) and hovering (velocity about
+  zero, ``HOVER_SPEED_SIGMA``). Each tick mixes the models' estimates by the Markov switching
+  probabilities (``SWITCH_RATE``), runs the three filters, and weighs them by how well each
+  predicted the observation, both axes together (the mode is the drone's). A neighbour that
+  hovers is known to what its observations average to (0.18 m after 5 s at sigma 0.8, against
+  0.35 m), one that moves about as well as the constant-velocity filter knows it; the
+  covariance reported is the mixture's, the spread of the models' means included.
+  ``benchmarks/bench_tracker.py`` measures both on synthetic tracks.
+
 The filter assumes the noise it is told (``sigma``: a sensor's calibrated noise); at
 ``sigma = 0`` it is an exact pass-through. Tracks are kept per drone id, so a drone that drops
 out of the view and comes back starts a new track. After each call, :meth:`position_std` tells
@@ -19,6 +35,11 @@ import numpy as np
 
 ACCEL_SIGMA = 3.0    # [m/s^1.5] process noise of a neighbour's velocity (measured best at 0.8)
 STATIC_SIGMA = 0.01  # [m/s^0.5] random walk allowed to the goal and the obstacles (static)
+STEADY_SIGMA = 0.5        # [m/s^1.5] process noise of a neighbour in steady flight ('imm')
+HOVER_SPEED_SIGMA = 0.05  # [m/s] speed of a hovering neighbour, about zero ('imm')
+SWITCH_RATE = 0.02        # [1/s] rate of switching between moving and hovering ('imm')
+MOTIONS = ('cv', 'imm')
+MODEL_NAMES = ('manoeuvring', 'steady', 'hovering')   # the 'imm' filter's models, in order
 
 
 class ObservationFilter:
@@ -28,16 +49,21 @@ class ObservationFilter:
         sigma: standard deviation of the observation noise on positions [m], velocities [m/s],
             goal and obstacle positions [m]; 0 disables the filter.
         accel_sigma: process noise of the other drones' motion [m/s^1.5].
+        motion: ``'cv'`` (constant velocity) or ``'imm'`` (manoeuvring, steady flight or
+            hovering: an interacting multiple model filter).
 
     """
 
-    def __init__(self, sigma, accel_sigma=ACCEL_SIGMA):
+    def __init__(self, sigma, accel_sigma=ACCEL_SIGMA, motion='cv'):
         if not np.isfinite(sigma) or sigma < 0:
             raise ValueError(f'filter sigma must be a finite number >= 0, got {sigma}')
         if not np.isfinite(accel_sigma) or accel_sigma <= 0:
             raise ValueError(f'filter accel_sigma must be a finite number > 0, got {accel_sigma}')
+        if motion not in MOTIONS:
+            raise ValueError(f"filter motion must be one of {', '.join(MOTIONS)}, got {motion!r}")
         self.sigma = float(sigma)
         self.accel_sigma = float(accel_sigma)
+        self.motion = motion
         self.reset()
 
     def reset(self):
@@ -46,6 +72,7 @@ class ObservationFilter:
         self._rows = (0, 0)           # (drones, obstacles) of the last call
         self._ids = None
         self._x = self._p = None      # others: (K, 2 axes, 2) [p, v], (K, 2, 2, 2)
+        self._models = None           # 'imm': x (M models, K, 2, 2), p (M, K, 2, 2, 2), w (M, K)
         self._static = None           # goal + obstacles: ((S, 2) estimate, (S, 2) variance)
 
     def position_std(self):
@@ -71,6 +98,27 @@ class ObservationFilter:
             return np.zeros(self._rows[0])
         return np.sqrt(self._p[:, :, 1, 1].max(axis=1))
 
+    def covariance(self):
+        """Return the last estimates' covariances (N, 2 axes, 2, 2).
+
+        Per axis over (position, velocity) [m^2, m^2/s, m^2/s^2]; the axes are filtered apart,
+        so the (x, y, vx, vy) covariance is block diagonal. Zero at ``sigma = 0`` and before
+        the first call.
+        """
+        if self.sigma == 0.0 or self._p is None:
+            return np.zeros((self._rows[0], 2, 2, 2))
+        return self._p.copy()
+
+    def hover_probability(self):
+        """Return, per row of the last call (N,), the probability that the drone hovers.
+
+        The 'imm' filter's weight of its hovering model; zero for 'cv', at ``sigma = 0`` and
+        before the first call.
+        """
+        if self.sigma == 0.0 or self._models is None:
+            return np.zeros(self._rows[0])
+        return self._models[2][MODEL_NAMES.index('hovering')].copy()
+
     def __call__(self, t, ids, position, velocity, goal, obstacle_centres):
         """Return the filtered (position, velocity, goal, obstacle_centres) at time ``t`` [s].
 
@@ -91,7 +139,10 @@ class ObservationFilter:
             dt = 0.0
         self._t = float(t)
         z = np.stack([position[:, :2], velocity[:, :2]], axis=-1)   # (N, 2, 2)
-        self._track_others(ids, z, dt)
+        if self.motion == 'imm':
+            self._track_others_imm(ids, z, dt)
+        else:
+            self._track_others(ids, z, dt)
         position[:, :2], velocity[:, :2] = self._x[..., 0], self._x[..., 1]
         static = np.concatenate([goal[None, :2], obstacles[:, :2]])
         static = self._track_static(static, dt)
@@ -123,6 +174,74 @@ class ObservationFilter:
             p = p - gain @ p
         x[new], p[new] = z[new], fresh[new]      # a new track starts at its first observation
         self._ids, self._x, self._p = ids.copy(), x, p
+
+    def _motion_models(self, dt):
+        """Return (F, Q) of the 'imm' filter's models (MODEL_NAMES), (M, 2, 2) each."""
+        cv = np.array([[1.0, dt], [0.0, 1.0]])
+        white = np.array([[dt ** 3 / 3, dt ** 2 / 2], [dt ** 2 / 2, dt]])
+        models = {'manoeuvring': (cv, self.accel_sigma ** 2 * white),
+                  'steady': (cv, STEADY_SIGMA ** 2 * white),
+                  'hovering': (np.array([[1.0, dt], [0.0, 0.0]]),
+                               np.diag([0.0, HOVER_SPEED_SIGMA ** 2]))}
+        f, q = zip(*(models[name] for name in MODEL_NAMES), strict=True)
+        return np.array(f), np.array(q)
+
+    def _track_others_imm(self, ids, z, dt):
+        r = self.sigma ** 2
+        k_rows = len(ids)
+        models = len(MODEL_NAMES)
+        fresh_p = np.broadcast_to(np.eye(2) * r, (models, k_rows, 2, 2, 2)).copy()
+        fresh_w = np.full((models, k_rows), 1.0 / models)
+        new = np.ones(k_rows, dtype=bool)
+        if self._ids is not None and np.array_equal(ids, self._ids):
+            x, p, w = self._models
+            new[:] = False
+        else:   # the view changed: keep the tracks of the drones still in it
+            x, p, w = np.stack([z] * models), fresh_p.copy(), fresh_w.copy()
+            row = {} if self._ids is None else {int(i): k for k, i in enumerate(self._ids)}
+            for k, i in enumerate(ids):
+                if int(i) in row:
+                    old = row[int(i)]
+                    x[:, k], p[:, k], w[:, k] = (m[:, old] for m in self._models)
+                    new[k] = False
+        if dt > 0:
+            # Mixing: each model starts from the estimates weighed by the chance the drone was
+            # in each model a tick ago and switched (or stayed). The mode is the drone's, one
+            # for both axes.
+            switch = (1.0 - np.exp(-SWITCH_RATE * dt)) / (models - 1)
+            stay = np.full((models, models), switch)                       # [from, to]
+            np.fill_diagonal(stay, 1.0 - switch * (models - 1))
+            c = stay.T @ w                                                 # (M, K)
+            mix = stay[:, :, None] * w[:, None] / np.maximum(c[None], 1e-300)  # [i, j, K]
+            x0 = np.einsum('ijk,ikad->jkad', mix, x)
+            spread = x[:, None] - x0[None]                                 # (i, j, K, A, 2)
+            p0 = np.einsum('ijk,ijkade->jkade', mix,
+                           p[:, None] + spread[..., :, None] * spread[..., None, :])
+            f, q = self._motion_models(dt)
+            log_likelihood = np.empty_like(c)
+            for j in range(models):
+                xp = x0[j] @ f[j].T
+                pp = f[j] @ p0[j] @ f[j].T + q[j]
+                s = pp + np.eye(2) * r
+                s_inv = _inverse_2x2(s)
+                innovation = z - xp
+                gain = pp @ s_inv
+                x[j] = xp + np.einsum('kaij,kaj->kai', gain, innovation)
+                p[j] = pp - gain @ pp
+                det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+                nis = np.einsum('kai,kaij,kaj->ka', innovation, s_inv, innovation)
+                log_likelihood[j] = -0.5 * (nis + np.log(det)).sum(axis=1)
+            log_w = np.log(np.maximum(c, 1e-300)) + log_likelihood
+            w = np.exp(log_w - log_w.max(axis=0))
+            w /= w.sum(axis=0)
+        x[:, new], p[:, new], w[:, new] = z[new], fresh_p[:, new], fresh_w[:, new]
+        self._models = (x, p, w)
+        mean = np.einsum('jk,jkad->kad', w, x)
+        spread = x - mean[None]
+        self._x = mean
+        self._p = np.einsum('jk,jkade->kade', w,
+                            p + spread[..., :, None] * spread[..., None, :])
+        self._ids = ids.copy()
 
     def _track_static(self, z, dt):
         r = self.sigma ** 2

@@ -96,15 +96,18 @@ class DronePipeline:
             :meth:`step` hands it the inputs built from the true state, given ``truth``); None
             for a caller that only uses :meth:`perceive` and :meth:`guard`.
         filter_sigma: noise sigma the Kalman filter assumes [m, m/s]; 0: no filter.
+        filter_motion: the filter's model of the other drones' motion, ``'cv'`` or ``'imm'``
+            (:class:`~swarm_sim.core.perception.ObservationFilter`).
         safety: :class:`~swarm_sim.core.safety.SafetyParams`; None: no shield.
         max_speed: clip of the commanded horizontal speed [m/s]; 0: no clip.
 
     """
 
-    def __init__(self, drone_id, policy=None, filter_sigma=0.0, safety=None, max_speed=1.5):
+    def __init__(self, drone_id, policy=None, filter_sigma=0.0, safety=None, max_speed=1.5,
+                 filter_motion='cv'):
         self.drone_id = int(drone_id)
         self.policy = policy
-        self.filter = ObservationFilter(filter_sigma)
+        self.filter = ObservationFilter(filter_sigma, motion=filter_motion)
         self.safety = SafetyParams(distance=0.0) if safety is None else safety
         self.max_speed = float(max_speed)
         self.uncertain = policy is not None and takes_uncertainty(policy)

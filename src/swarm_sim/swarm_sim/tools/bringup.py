@@ -66,12 +66,13 @@ class NodeSpec:
 
 def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
                filter_sigma=0.0, shield=False, recording=False, markers=False,
-               params_file=None, startup_timeout_s=None):
+               params_file=None, startup_timeout_s=None, filter_motion='cv'):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``noise`` is a :class:`swarm_sim.core.noise.NoiseParams` for every relay; ``seed`` seeds the
     episode and, combined with each drone id, its relay's noise; ``filter_sigma`` is every
-    controller's observation filter (0: none); ``shield`` turns on every controller's safety
+    controller's observation filter (0: none) and ``filter_motion`` its model of the others'
+    motion (``'cv'`` or ``'imm'``); ``shield`` turns on every controller's safety
     shield with the defaults of :class:`swarm_sim.core.safety.SafetyParams`; ``recording``: the
     bring-up's node records the flight, so step 0 also waits for the recorder's subscription;
     ``markers``: the graph has a markers node (``/swarm/markers``, drawing drone 0's view);
@@ -108,7 +109,7 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
     if markers:
         specs.append(NodeSpec('swarm_sim', 'markers_node', 'markers', '/swarm', (
             *rates, ('ctrl_hz', scenario.ctrl_hz), ('use_sim_time', True),
-            ('filter_sigma', float(filter_sigma)),
+            ('filter_sigma', float(filter_sigma)), ('filter_motion', filter_motion),
             ('safety_distance', SafetyParams().distance if shield else 0.0))))
     noise_params = tuple((name, getattr(noise, name)) for name in (
         'position_sigma', 'velocity_sigma', 'goal_sigma', 'obstacle_sigma', 'model', 'dropout',
@@ -122,6 +123,7 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
             NodeSpec(kind.package, kind.executable, 'controller', ns,
                      (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, model),
                       ('filter_sigma', float(filter_sigma)),
+                      ('filter_motion', filter_motion),
                       ('safety_distance', SafetyParams().distance if shield else 0.0))),
             NodeSpec('swarm_sim', 'pid_node', 'pid', ns,
                      (*common, ('ctrl_hz', scenario.ctrl_hz))),

@@ -71,7 +71,9 @@ _Z95 = 1.959963984540054   # two-sided 95 % normal quantile
 
 
 FILTERED = '+kf'       # suffix: the observations go through the Kalman filter
+FILTERED_IMM = '+imm'  # suffix: ... through the interacting multiple model filter
 SHIELDED = '+shield'   # suffix: the commands go through the safety shield
+_FILTER_SUFFIXES = {FILTERED: 'cv', FILTERED_IMM: 'imm'}   # suffix -> filter motion
 
 
 def controller_spec(text):
@@ -80,13 +82,15 @@ def controller_spec(text):
     A ``+kf`` suffix (``gnn_noise+kf``) filters the controller's observations with
     :class:`swarm_sim.core.perception.ObservationFilter` tuned to each trial's sigma; a ``+shield``
     suffix checks its commands with the safety shield (:mod:`swarm_sim.core.safety`, default
-    parameters); ``gnn_noise+kf+shield`` does both. The suffixes stay on the controller
-    (``gnn+kf+shield``), so the rows and plots keep the variants apart.
+    parameters); ``gnn_noise+kf+shield`` does both. ``+imm`` in place of ``+kf`` filters with
+    the interacting multiple model filter (``ObservationFilter(motion='imm')``). The suffixes
+    stay on the controller (``gnn+kf+shield``), so the rows and plots keep the variants apart.
     """
     base, filtered, shielded = split_suffixes(text)
     if re.search(r'\+[A-Za-z]+$', base):   # not in a path: gnn:/runs/a+b/model.pt
         raise argparse.ArgumentTypeError(
-            f'controller {text!r}: unknown or repeated suffix; use +kf and/or +shield, once each')
+            f'controller {text!r}: unknown or repeated suffix; use +kf or +imm and/or +shield, '
+            'once each')
     if filtered or shielded:
         controller, model = controller_spec(base)
         return controller + suffixes(filtered, shielded), model
@@ -100,25 +104,37 @@ def controller_spec(text):
         return 'gnn', text
     raise argparse.ArgumentTypeError(
         f'controller {text!r}: use boids, boids:PRESET, gnn_NAME (a shipped model) or gnn:PATH, '
-        'with +kf to filter the observations and/or +shield for the safety shield')
+        'with +kf (or +imm) to filter the observations and/or +shield for the safety shield')
 
 
 def split_suffixes(text):
-    """Return (text without its suffixes, +kf given, +shield given), in either order.
+    """Return (text without its suffixes, filter motion, +shield given), in either order.
 
-    ``gnn+kf+shield`` -> ``('gnn', True, True)``.
+    The filter motion is ``'cv'`` for ``+kf``, ``'imm'`` for ``+imm`` and None without a
+    filter: ``gnn+kf+shield`` -> ``('gnn', 'cv', True)``. Both filters at once stay in the text
+    (:func:`controller_spec` refuses it).
     """
-    found = {FILTERED: False, SHIELDED: False}
+    found = {FILTERED: False, FILTERED_IMM: False, SHIELDED: False}
     while True:
-        suffix = next((s for s in found if text.endswith(s) and not found[s]), None)
+        suffix = next((s for s in found if text.endswith(s) and not found[s]
+                       and not (s in _FILTER_SUFFIXES and _filter_of(found))), None)
         if suffix is None:
-            return text, found[FILTERED], found[SHIELDED]
+            return text, _filter_of(found), found[SHIELDED]
         text, found[suffix] = text[:-len(suffix)], True
 
 
+def _filter_of(found):
+    return next((motion for s, motion in _FILTER_SUFFIXES.items() if found[s]), None)
+
+
 def suffixes(filtered, shielded):
-    """Return the canonical suffix text: ``+kf``, ``+shield``, ``+kf+shield`` or ``''``."""
-    return (FILTERED if filtered else '') + (SHIELDED if shielded else '')
+    """Return the canonical suffix text: ``+kf``, ``+imm``, ``+shield``, ``+kf+shield``, ...
+
+    ``filtered`` is a filter motion (``'cv'``, ``'imm'``; True: ``'cv'``) or None/False.
+    """
+    motion = 'cv' if filtered is True else filtered
+    text = next((s for s, m in _FILTER_SUFFIXES.items() if m == motion), '') if motion else ''
+    return text + (SHIELDED if shielded else '')
 
 
 def mean_ci(values):
@@ -225,6 +241,7 @@ def _fly_inproc(controller, model, sigma, scenario):
         _WORKER['policies'][key] = policy_factory(kind)(model)
     result = run_episode(scenario, _WORKER['policies'][key], NoiseParams.uniform_sigma(sigma),
                          filter_sigma=sigma if filtered else 0.0,
+                         filter_motion=filtered or 'cv',
                          safety=SafetyParams() if shielded else None)
     return {**result.metrics, 'wall_time_s': result.wall_time_s}, result.position
 
@@ -275,7 +292,7 @@ def _swarm_up(task, run_dir, scenario_file, controller, model, sigma, seed, n_dr
     command += ['--controller', kind, '--model', model, '--noise', repr(sigma), '--seed',
                 str(seed), '--output', str(run_dir)]
     if filtered:
-        command += ['--filter-sigma', repr(sigma)]
+        command += ['--filter-sigma', repr(sigma), '--filter-motion', filtered]
     command += ['--shield' if shielded else '--no-shield']   # the suffix decides, not the default
     if duration:
         command += ['--duration', repr(duration)]
@@ -747,7 +764,8 @@ def build_parser():
                        default=[controller_spec(c) for c in ('gnn_clean', 'gnn_noise', 'boids')],
                        help='boids, boids:PRESET, gnn_NAME or gnn:PATH; a +kf suffix '
                             "(gnn_noise+kf) Kalman-filters the controller's observations, "
-                            "assuming the trial's sigma; +shield (gnn_noise+kf+shield) checks "
+                            "assuming the trial's sigma (+imm: with the interacting multiple "
+                            'model filter); +shield (gnn_noise+kf+shield) checks '
                             'its commands with the safety shield')
     sweep.add_argument('--sigmas', nargs='+', type=float,
                        default=[round(0.1 * i, 1) for i in range(11)], help='test noise sigmas')
@@ -788,9 +806,9 @@ def build_parser():
     general.add_argument('--controllers', nargs='+', type=controller_spec,
                          default=[controller_spec(c) for c in
                                   (DEFAULT_GNN + SHIELDED, DEFAULT_GNN, ANCHOR)],
-                         help='boids, boids:PRESET, gnn_NAME or gnn:PATH, with +kf and/or '
-                              f'+shield as for noise-sweep; {ANCHOR} is always flown as the '
-                              'anchor (added if not given)')
+                         help='boids, boids:PRESET, gnn_NAME or gnn:PATH, with +kf (or +imm) '
+                              f'and/or +shield as for noise-sweep; {ANCHOR} is always flown as '
+                              'the anchor (added if not given)')
     general.add_argument('--failure-plots', type=int, default=4, metavar='K',
                          help='trajectory plots of up to K failed episodes per controller '
                               '(failures/)')

@@ -23,6 +23,7 @@ import numpy as np
 from swarm_sim.core.arrays import check_ids, MessageError
 from swarm_sim.core.lockstep import ReadyRoster
 from swarm_sim.core.noise import NoiseParams
+from swarm_sim.core.perception import MOTIONS
 from swarm_sim.core.resources import reward_config_path, scenario_path
 from swarm_sim.core.reward import EpisodeMetrics, RewardParams
 from swarm_sim.core.scenario import load_scenario, MAX_DRONES
@@ -86,6 +87,12 @@ def build_parser():
                         help='Kalman-filter what each controller perceives, assuming this noise '
                              'sigma (swarm_sim.core.perception; e.g. the --noise value); '
                              '0: no filter')
+    parser.add_argument('--filter-motion', choices=MOTIONS, default='cv',
+                        help="the filter's model of the other drones' motion: cv, one "
+                             'constant-velocity Kalman filter (default); imm, an interacting '
+                             'multiple model filter (manoeuvring, steady or hovering) whose '
+                             'uncertainty follows the motion, so hovering neighbours are known '
+                             'closer')
     parser.add_argument('--shield', action=argparse.BooleanOptionalAction, default=None,
                         help="check every controller's command with the safety shield "
                              '(swarm_sim.core.safety): keep a margin from the perceived drones '
@@ -248,6 +255,7 @@ def _plan(args, scenario_file, scenario, model):
     return plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
                       scenario.seed, args.filter_sigma, args.shield, recording=args.record,
                       markers=args.markers, params_file=args.params_file,
+                      filter_motion=args.filter_motion,
                       startup_timeout_s=startup_limit_s(args, scenario) + 30.0)
 
 
@@ -258,7 +266,7 @@ def dry_run(args, scenario_file, scenario, model):
     shield = 'shielded' if args.shield else 'unshielded'
     print(f'{scenario.name}: {scenario.n_drones} drones, {scenario.duration_s:g} s '
           f'{scenario.clock}, {args.controller} ({model}, {shield}), noise {args.noise:g}, '
-          f'filter sigma {args.filter_sigma:g}; run folder {args.output}')
+          f'filter sigma {args.filter_sigma:g} ({args.filter_motion}); run folder {args.output}')
     if args.transport == 'inproc':
         print('inproc: every drone in this process, no ROS graph')
         return
@@ -279,6 +287,7 @@ def _summary_base(args, scenario, model, transport):
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
         'noise': asdict(_noise(args)), 'filter_sigma': args.filter_sigma,
+        'filter_motion': args.filter_motion,
         'shield': bool(args.shield),
         'scenario': scenario.name,
     }
@@ -306,7 +315,7 @@ def run_inproc(args, scenario, model, policy, reward):
     from swarm_sim.core.safety import SafetyParams
 
     result = run_episode(scenario, policy, _noise(args), reward=reward,
-                         filter_sigma=args.filter_sigma,
+                         filter_sigma=args.filter_sigma, filter_motion=args.filter_motion,
                          safety=SafetyParams() if args.shield else None)
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,

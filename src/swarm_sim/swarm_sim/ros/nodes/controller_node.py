@@ -30,6 +30,7 @@ from rclpy.node import Node
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim.core.arrays import MessageError
 from swarm_sim.core.guards import IdGuard, StampGate
+from swarm_sim.core.perception import MOTIONS
 from swarm_sim.core.pipeline import DronePipeline
 from swarm_sim.core.safety import SafetyParams
 from swarm_sim.ros import qos
@@ -53,6 +54,10 @@ COMMON_PARAMS = [
           'Kalman-filter the observations over time, assuming this noise sigma on the other '
           "drones' positions [m] and velocities [m/s], the goal and the obstacles [m] "
           '(swarm_sim.core.perception); 0: use them as they come', 0.0, 100.0),
+    Param('filter_motion', 'cv',
+          "the filter's model of the other drones' motion: cv, one constant-velocity Kalman "
+          'filter; imm, an interacting multiple model filter (manoeuvring, steady flight or '
+          'hovering) whose uncertainty follows the motion', choices=MOTIONS),
     Param('safety_distance', 0.0,
           "safety shield (swarm_sim.core.safety): margin kept from the other drones' estimated "
           'centres [m], widened by safety_sigmas standard deviations of the estimates; '
@@ -96,7 +101,8 @@ class ControllerNode(Node):
                                    cfg['safety_gain'], cfg['safety_obstacle_distance'],
                                    cfg['safety_handover_radius'], cfg['safety_handover_sigmas'])
         self.pipeline = DronePipeline(self.drone_id, self.policy, cfg['filter_sigma'],
-                                      self.safety, cfg['max_speed'])
+                                      self.safety, cfg['max_speed'],
+                                      filter_motion=cfg['filter_motion'])
         self.ticks = 0
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         # Observations come on controller ticks (lockstep), or on the PID step that opens

@@ -19,7 +19,7 @@ from visualization_msgs.msg import MarkerArray
 
 from swarm_msgs.msg import SwarmEvent, SwarmState, World
 from swarm_sim.core.arrays import MessageError
-from swarm_sim.core.perception import ObservationFilter
+from swarm_sim.core.perception import MOTIONS, ObservationFilter
 from swarm_sim.core.safety import SafetyParams
 from swarm_sim.core.scene import Perceived, SceneBuilder, shield_margins
 from swarm_sim.ros import qos
@@ -53,6 +53,8 @@ class MarkersNode(Node):
                                     'drawn; -1: none', -1, 10_000),
         Param('filter_sigma', 0.0, "that drone's controller filter sigma (as its controller's "
                                    'filter_sigma) [m, m/s]; 0: no filter', 0.0, 100.0),
+        Param('filter_motion', 'cv', "that drone's controller filter motion model (as its "
+                                     "controller's filter_motion)", choices=MOTIONS),
         Param('safety_distance', SafetyParams.distance,
               "shield margin drawn around the perceived drones' centres [m] (as the "
               "controllers' safety_distance)", 0.0, 10.0),
@@ -77,7 +79,7 @@ class MarkersNode(Node):
                                    obstacle_distance=cfg['safety_obstacle_distance'],
                                    handover_radius=cfg['safety_handover_radius'],
                                    handover_sigmas=cfg['safety_handover_sigmas'])
-        self.filter = ObservationFilter(cfg['filter_sigma'])
+        self.filter = ObservationFilter(cfg['filter_sigma'], motion=cfg['filter_motion'])
         self.scene = None            # SceneBuilder, once the world is known
         self.published = 0
         self._contacts = {}          # drone id -> sim time of its last contact [s]

@@ -1,0 +1,127 @@
+"""
+Filter and shield variants under perception noise, on the deployment scenario (in-process).
+
+    python benchmarks/bench_noise_variants.py [--seeds 600:640] [--sigma 0.8] \
+        [--model gnn_robust] [--variants kf,imm,imm-nohandover] [--workers 2] \
+        [--json benchmarks/noise_variants_tune.json]
+
+Each variant is a filter motion model (``cv``: today's Kalman filter; ``imm``: the
+interacting multiple model filter, ``swarm_sim.core.perception``) and shield settings
+(``swarm_sim.core.safety.SafetyParams``). Every variant flies the same seeds (the relays'
+noise draws are the seed's), and the table gives, per variant, the trials without a contact,
+the mean number of drones at the goal and the mean reward (Eq. 4.2): the trade-off curve of
+contact-free against at-goal that issue 29 asks for. Seeds 600-639 are the tune seeds of
+docs/noise.md; 1000-1039 the held-out ones.
+"""
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+import json
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+
+#: name -> (filter motion, SafetyParams overrides)
+VARIANTS = {
+    'kf': ('cv', {}),
+    'imm': ('imm', {}),
+    'imm-nohandover': ('imm', {'handover_radius': 0.0}),
+    'imm-nohandover-s1.5': ('imm', {'handover_radius': 0.0, 'sigmas': 1.5}),
+    'imm-nohandover-s2.5': ('imm', {'handover_radius': 0.0, 'sigmas': 2.5}),
+    'imm-handover1.5': ('imm', {'handover_sigmas': 1.5}),
+    'imm-handover2': ('imm', {'handover_sigmas': 2.0}),
+    'imm-d0.3': ('imm', {'distance': 0.3}),
+}
+
+_WORKER = {}
+
+
+def _init(model):
+    import torch
+
+    from swarm_sim.tools.plugins import policy_factory
+
+    torch.set_num_threads(1)
+    _WORKER['policy'] = policy_factory('gnn')(model)
+
+
+def _fly(task):
+    from swarm_sim.core.episode import run_episode
+    from swarm_sim.core.noise import NoiseParams
+    from swarm_sim.core.resources import scenario_path
+    from swarm_sim.core.safety import SafetyParams
+    from swarm_sim.core.scenario import load_scenario
+
+    variant, sigma, seed = task
+    motion, safety = VARIANTS[variant]
+    scenario = load_scenario(scenario_path('deployment'), {'seed': seed})
+    result = run_episode(scenario, _WORKER['policy'], NoiseParams.uniform_sigma(sigma),
+                         filter_sigma=sigma, filter_motion=motion,
+                         safety=SafetyParams(**safety))
+    m = result.metrics
+    return {'variant': variant, 'seed': seed, 'collisions': int(m['collisions']),
+            'drones_at_goal': int(m['drones_at_goal']), 'episode_reward': m['episode_reward'],
+            'min_pair_distance_m': m.get('min_pair_distance_m')}
+
+
+def parse_seeds(text):
+    try:
+        start, stop = (int(x) for x in text.split(':'))
+    except ValueError:
+        sys.exit(f'bench_noise_variants: --seeds wants START:STOP (e.g. 600:640), got {text!r}')
+    if stop <= start:
+        sys.exit(f'bench_noise_variants: --seeds {text}: STOP must be larger than START')
+    return range(start, stop)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[1].strip(),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--seeds', default='600:640', type=parse_seeds,
+                        help='seeds START:STOP (default 600:640, the tune seeds)')
+    parser.add_argument('--sigma', type=float, default=0.8, help='noise sigma [m, m/s]')
+    parser.add_argument('--model', default='gnn_robust', help='GNN checkpoint name or path')
+    parser.add_argument('--variants', default=','.join(VARIANTS),
+                        help=f"comma-separated, of: {', '.join(VARIANTS)}")
+    parser.add_argument('--workers', type=int, default=2, help='worker processes')
+    parser.add_argument('--json', type=Path, help='write every trial and the table here')
+    args = parser.parse_args(argv)
+    variants = args.variants.split(',')
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        sys.exit(f"bench_noise_variants: unknown variant {unknown[0]!r}; "
+                 f"choose from {', '.join(VARIANTS)}")
+    tasks = [(v, args.sigma, s) for v in variants for s in args.seeds]
+    started = time.perf_counter()
+    with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.model,)) as pool:
+        trials = list(tqdm(pool.map(_fly, tasks), total=len(tasks), unit='trial'))
+    table = []
+    for v in variants:
+        rows = [t for t in trials if t['variant'] == v]
+        table.append({'variant': v, 'motion': VARIANTS[v][0], 'safety': VARIANTS[v][1],
+                      'trials': len(rows),
+                      'contact_free': sum(r['collisions'] == 0 for r in rows),
+                      'mean_at_goal': float(np.mean([r['drones_at_goal'] for r in rows])),
+                      'mean_reward': float(np.mean([r['episode_reward'] for r in rows]))})
+    print(f'{args.model}, sigma {args.sigma:g}, seeds {args.seeds.start}-{args.seeds.stop - 1} '
+          f'({time.perf_counter() - started:.0f} s)')
+    print('| variant | filter | shield overrides | contact-free | at goal (of 5) | reward |')
+    print('|---|---|---|---|---|---|')
+    for row in table:
+        print(f"| {row['variant']} | {row['motion']} | {row['safety'] or 'defaults'} | "
+              f"{row['contact_free']}/{row['trials']} | {row['mean_at_goal']:.2f} | "
+              f"{row['mean_reward']:.1f} |")
+    if args.json:
+        from swarm_sim.tools.run_output import _atomic_write
+        out = {'date': time.strftime('%Y-%m-%d'), 'model': args.model, 'sigma': args.sigma,
+               'seeds': [args.seeds.start, args.seeds.stop], 'table': table, 'trials': trials}
+        _atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=1)))
+        print(f'wrote {args.json}')
+
+
+if __name__ == '__main__':
+    main()
