@@ -1,6 +1,6 @@
 # Boids expert, default preset: metres and seconds, tuned so that Crazyflie 2.x (CF2X) drones
 # flying at 0.5 m in PyBullet can follow the demonstrations (thesis Chapter 3.3) in the
-# deployment scenario of DESIGN.md: 5 drones start at x = -1 m, y = -0.5..1.5 m (0.5 m apart),
+# deployment scenario of docs/design.md: 5 drones start at x = -1 m, y = -0.5..1.5 m (0.5 m apart),
 # goal at (3, 3) m, one obstacle of radius 0.5 m at (1.5, 1.5) m between them, 12 s episodes,
 # controller at 5 Hz. Collision thresholds of the deployed reward: 0.1294 m between drone
 # centres, obstacle radius + 0.0897 m to an obstacle. With these numbers the 2048 x 35 default

@@ -62,7 +62,7 @@ def test_initial_conditions_are_safe_and_cover_the_deployment():
     assert clearance.min() > OBSTACLE_MARGIN
     assert np.linalg.norm(sc.goal[:, None] - sc.obstacles, axis=-1).min() > (
         sp.obstacle_radius[1] + config.boids.size)
-    # DESIGN.md scenario: swarm centre (-1, 0.5), goal (3, 3), obstacle (1.5, 1.5) r 0.5.
+    # docs/design.md scenario: swarm centre (-1, 0.5), goal (3, 3), obstacle (1.5, 1.5) r 0.5.
     centre, goal, obstacle = np.array([-1.0, 0.5]), np.array([3.0, 3.0]), np.array([1.5, 1.5])
     line = goal - centre
     along = (obstacle - centre) @ line / (line @ line)

@@ -75,14 +75,6 @@ class GnnPolicy:
             torch.as_tensor(others_mask, dtype=torch.bool, device=self.device),
             self._world(goal, obstacles, obstacle_radii))
 
-    def predict_delta(self, own, others, others_mask, goal, obstacles, obstacle_radii,
-                      others_std=None):
-        """Return the predicted state change (B, 2d) of each drone [m, m/s] over ``dt``."""
-        with torch.inference_mode():
-            delta = self._local_delta(self._tensor(own), others, others_mask, goal, obstacles,
-                                      obstacle_radii, others_std)
-        return self._like(delta, own)
-
     def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
                 others_std=None):
         """Return velocity setpoints (B, d) [m/s] for B drones from their local views.

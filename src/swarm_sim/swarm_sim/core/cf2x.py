@@ -40,7 +40,7 @@ import numpy as np
 class CF2X:
     """Physical constants of the Crazyflie 2.x in the X configuration (SI units, rpm).
 
-    Figures from DESIGN.md (gym-pybullet-drones' ``cf2x.urdf``); the aerodynamic coefficients
+    Figures from docs/design.md (gym-pybullet-drones' ``cf2x.urdf``); the aerodynamic coefficients
     (ground effect, drag, downwash) are that description's too and only matter when the
     matching physics option is switched on.
     """

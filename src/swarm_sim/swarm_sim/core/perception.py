@@ -19,7 +19,7 @@ Two motion models for the other drones (``motion``):
   zero, ``HOVER_SPEED_SIGMA``). Each tick mixes the models' estimates by the Markov switching
   probabilities (``SWITCH_RATE``), runs the three filters, and weighs them by how well each
   predicted the observation, both axes together (the mode is the drone's). A neighbour that
-  hovers is known to what its observations average to (0.18 m after 5 s at sigma 0.8, against
+  hovers is known to what its observations average to (0.17 m after 5 s at sigma 0.8, against
   0.35 m), one that moves about as well as the constant-velocity filter knows it; the
   covariance reported is the mixture's, the spread of the models' means included.
   ``benchmarks/bench_tracker.py`` measures both on synthetic tracks.

@@ -28,9 +28,7 @@ that pair is closer than ``RELEASE_DISTANCE``; ``step`` reports each onset once,
 from dataclasses import dataclass
 import math
 from pathlib import Path
-import struct
 import weakref
-import zlib
 
 import numpy as np
 import pybullet as p
@@ -185,11 +183,6 @@ class SwarmPhysics:
     def client_id(self) -> int:
         """PyBullet physics client id of this world."""
         return self._client
-
-    @property
-    def drone_body_ids(self) -> tuple[int, ...]:
-        """PyBullet body ids of the drones, in drone order."""
-        return tuple(self._drone_ids)
 
     def active_contacts(self) -> tuple[ContactEvent, ...]:
         """Contacts ongoing now, each with the step of its onset."""
@@ -391,9 +384,11 @@ class SwarmPhysics:
         w, h, rgba, _, _ = p.getCameraImage(width, height, view, proj,
                                             renderer=p.ER_TINY_RENDERER, shadow=int(shadow),
                                             physicsClientId=cid)
+        import matplotlib.image
+
         rgb = np.reshape(np.asarray(rgba, dtype=np.uint8), (h, w, 4))[:, :, :3]
         path = Path(path)
-        path.write_bytes(_png(rgb))
+        matplotlib.image.imsave(path, rgb, format='png')
         return path
 
     # -- lifetime --------------------------------------------------------------------------
@@ -469,15 +464,3 @@ def _rows(value, shape, name, default) -> np.ndarray:
         raise ValueError(f'{name}: expected finite values of shape {shape}, got {a.shape}')
     return a
 
-
-def _png(rgb: np.ndarray) -> bytes:
-    """Encode an (H, W, 3) uint8 image as PNG (no imaging library needed)."""
-    h, w, _ = rgb.shape
-    raw = np.concatenate([np.zeros((h, 1), np.uint8), rgb.reshape(h, w * 3)], axis=1)
-
-    def chunk(tag: bytes, data: bytes) -> bytes:
-        body = tag + data
-        return struct.pack('>I', len(data)) + body + struct.pack('>I', zlib.crc32(body))
-
-    return (b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', struct.pack('>IIBBBBB', w, h, 8, 2, 0, 0, 0))
-            + chunk(b'IDAT', zlib.compress(raw.tobytes(), 6)) + chunk(b'IEND', b''))

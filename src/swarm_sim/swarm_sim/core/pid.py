@@ -35,7 +35,7 @@ and dt the PID period (all arrays (N, ...), no loop over drones):
    matrix [[-.5, -.5, -1], [-.5, .5, 1], [.5, .5, -1], [.5, -.5, 1]].
 
 Gains: the force (outer-loop) gains, all limits and the motor model are DSL's figures
-(DESIGN.md).  The torque P and D gains are not: DSL's (70000, 70000, 60000) / (20000, 20000,
+(docs/design.md).  The torque P and D gains are not: DSL's (70000, 70000, 60000) / (20000, 20000,
 12000) were made for a fast inner loop, and sampled at 40 Hz with the torque held for the
 period they make the attitude loop unstable (per-period rate gain a Kd dt = 4.9 for roll and
 pitch, > 2; a = d(angular acceleration)/d(torque command) at hover).  In the simulator that
@@ -70,7 +70,7 @@ Vec3 = tuple[float, float, float]
 class PidGains:
     """Gains and limits of the DSL cascade.
 
-    Defaults: DSL's CF2.x figures (DESIGN.md) except the torque P and D gains, retuned for a
+    Defaults: DSL's CF2.x figures (docs/design.md) except the torque P and D gains, retuned for a
     40 Hz loop (see the module docstring); ``DSL_GAINS`` has DSL's verbatim.  Force gains act
     on errors in m, m s and m/s and give newtons; torque gains act on the rotation error
     (dimensionless), its integral and Euler rates [rad/s] and give PWM units.
@@ -115,7 +115,7 @@ class PidGains:
 
 
 DEFAULT_GAINS = PidGains()
-# DSL's figures verbatim (DESIGN.md): stable for fast loops, a limit cycle at 40 Hz.
+# DSL's figures verbatim (docs/design.md): stable for fast loops, a limit cycle at 40 Hz.
 DSL_GAINS = PidGains(p_torque=(70000.0, 70000.0, 60000.0), d_torque=(20000.0, 20000.0, 12000.0))
 
 

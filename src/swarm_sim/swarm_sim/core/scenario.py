@@ -47,7 +47,7 @@ START_MARGIN = 0.05  # [m] clearance on top of two collision radii between start
 
 _DRONE_RADIUS = CF2X().collision_radius
 _DRONE_HALF_LENGTH = 0.5 * CF2X().collision_length
-# Thesis layout (DESIGN.md): x = -1, these y first; then the rest of the 0.5 m column.
+# Thesis layout (docs/design.md): x = -1, these y first; then the rest of the 0.5 m column.
 _FIRST_COLUMN_Y = (1.5, 1.0, 0.5, 0.0, -0.5, 2.0, -2.5, 3.0, 2.5, -1.0, -1.5, -2.0)
 _COLUMN_X0 = -1.0
 _COLUMN_PITCH = 0.5
@@ -56,7 +56,7 @@ _COLUMN_PITCH = 0.5
 def default_start_positions(n: int) -> tuple[tuple[float, float], ...]:
     """Start positions [m] of ``n`` drones in the thesis layout.
 
-    Drones 0..7 stand at x = -1 with y = 1.5, 1, 0.5, 0, -0.5, 2, -2.5, 3 (DESIGN.md); drones
+    Drones 0..7 stand at x = -1 with y = 1.5, 1, 0.5, 0, -0.5, 2, -2.5, 3 (docs/design.md); drones
     8..11 fill the rest of that 0.5 m column (y = 2.5, -1, -1.5, -2).  Further drones go to
     columns 0.5 m behind (x = -1.5, -2, ...), each filled in the same y order, 12 per column.
     """

@@ -1,6 +1,6 @@
 """Bringing up the swarm graph: which nodes, with which parameters, as processes or composed.
 
-No launch files: :func:`plan_graph` lists the nodes of DESIGN.md's topic graph for a scenario
+No launch files: :func:`plan_graph` lists the nodes of docs/design.md's topic graph for a scenario
 (simulator, metrics, and per drone a noise relay, a controller and a PID), and the graph runs
 
 - one process per node (:class:`ProcessGraph`), each started as ``ros2 run`` would: the

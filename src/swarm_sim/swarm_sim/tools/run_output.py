@@ -1,6 +1,6 @@
 """The run folder of an episode: summary.json, states.npz and a trajectory plot (no ROS).
 
-``summary.json`` is a stable interface for scripts (DESIGN.md lists its keys); ``states.npz``
+``summary.json`` is a stable interface for scripts (docs/design.md lists its keys); ``states.npz``
 holds ``t`` (T,), ``position`` (T, N, 3) and ``velocity`` (T, N, 3) of every drone. Files are
 written to temporary names and renamed, so a folder never holds a half-written file.
 """

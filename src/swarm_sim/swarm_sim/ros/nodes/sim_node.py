@@ -13,7 +13,7 @@ naming the nodes not ready; their drones then fly on their PIDs' failsafe, which
 flag (``FLAG_FAILSAFE``; ``FLAG_LATE_SETPOINT`` for a setpoint of an earlier control period), so
 the bring-up reports them.
 
-Clock modes (DESIGN.md "Time and lockstep"):
+Clock modes (docs/design.md "Time and lockstep"):
 
 - ``lockstep``: the state of step k is published, then the node waits until every live drone's
   ``MotorCommand`` for step k arrived, applies them and advances. A drone is live while its
@@ -245,11 +245,6 @@ class SimNode(Node):
         return response
 
     # -- inputs -----------------------------------------------------------------------------
-
-    @property
-    def rejected_inputs(self):
-        """Motor commands rejected so far (wrong drone id, non-finite, future or stale step)."""
-        return self.health.rejected
 
     def _on_rpm(self, i, data):
         topic = self.rpm_topics[i]
