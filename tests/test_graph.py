@@ -489,6 +489,7 @@ def test_recommended_noisy_configuration_flies_a_noisy_episode_without_contact(t
     assert result.returncode == 0, result.stderr[-3000:]
     assert summary['completed'] and summary['late_inputs'] == 0
     assert summary['shield'] is True and summary['filter_sigma'] == 0.8
+    assert summary['filter_motion'] == 'cv'   # the default model of the neighbours' motion
     assert summary['noise']['position_sigma'] == 0.8
     assert summary['collisions'] == 0, summary['per_drone']
     start, final = states['position'][0, :, :2], states['position'][-1, :, :2]

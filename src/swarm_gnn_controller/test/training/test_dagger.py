@@ -144,6 +144,12 @@ def test_bad_configs_are_refused_with_one_line(capsys):
     assert 'rounds must be >= 1' in capsys.readouterr().err
     assert dagger.main(['--model', 'no_such_model', '--out', '/tmp/x.pt']) == 1
     assert "checkpoint 'no_such_model' not found" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="filter_motion must be one of cv, imm, got 'ca'"):
+        dagger.DaggerConfig.from_sources(None, {'model': 'm', 'out': 'o.pt',
+                                                'filter_motion': 'ca'})
+    cfg = dagger.DaggerConfig.from_sources(None, {'model': 'm', 'out': 'o.pt',
+                                                  'filter_motion': 'imm'})
+    assert cfg.filter_motion == 'imm'
 
 
 def test_shielded_labels_keep_the_shields_margin():
