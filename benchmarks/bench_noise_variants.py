@@ -117,6 +117,8 @@ def main(argv=None):
               f"{row['mean_reward']:.1f} |")
     if args.json:
         from swarm_sim.tools.run_output import _atomic_write
+
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         out = {'date': time.strftime('%Y-%m-%d'), 'model': args.model, 'sigma': args.sigma,
                'seeds': [args.seeds.start, args.seeds.stop], 'table': table, 'trials': trials}
         _atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=1)))

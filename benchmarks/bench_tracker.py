@@ -101,6 +101,8 @@ def main(argv=None):
     print_tables(out)
     if args.json:
         from swarm_sim.tools.run_output import _atomic_write
+
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         _atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(out, indent=1)))
         print(f'wrote {args.json}')
 
