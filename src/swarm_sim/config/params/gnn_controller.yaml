@@ -33,6 +33,11 @@
     # (swarm_sim.core.perception); 0: use them as they come
     # float; range [0.0, 100.0]
     filter_sigma: 0.0
+    # the filter's model of the other drones' motion: cv, one constant-velocity Kalman filter; imm,
+    # an interacting multiple model filter (manoeuvring, steady flight or hovering) whose
+    # uncertainty follows the motion
+    # string; one of 'cv', 'imm'
+    filter_motion: 'cv'
     # safety shield (swarm_sim.core.safety): margin kept from the other drones' estimated centres
     # [m], widened by safety_sigmas standard deviations of the estimates; on by default for the
     # GNN, as gnn_general_fast was benchmarked (docs/generalization.md); 0: no shield

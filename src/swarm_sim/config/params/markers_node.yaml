@@ -28,6 +28,9 @@
     # filter
     # float; range [0.0, 100.0]
     filter_sigma: 0.0
+    # that drone's controller filter motion model (as its controller's filter_motion)
+    # string; one of 'cv', 'imm'
+    filter_motion: 'cv'
     # shield margin drawn around the perceived drones' centres [m] (as the controllers'
     # safety_distance)
     # float; range [0.0, 10.0]
