@@ -21,6 +21,7 @@ from pathlib import Path
 import sys
 import time
 
+from bench_tracker import parse_seeds  # this folder is the script's first sys.path entry
 import numpy as np
 from tqdm import tqdm
 
@@ -66,16 +67,6 @@ def _fly(task):
     return {'variant': variant, 'seed': seed, 'collisions': int(m['collisions']),
             'drones_at_goal': int(m['drones_at_goal']), 'episode_reward': m['episode_reward'],
             'min_pair_distance_m': m.get('min_pair_distance_m')}
-
-
-def parse_seeds(text):
-    try:
-        start, stop = (int(x) for x in text.split(':'))
-    except ValueError:
-        sys.exit(f'bench_noise_variants: --seeds wants START:STOP (e.g. 600:640), got {text!r}')
-    if stop <= start:
-        sys.exit(f'bench_noise_variants: --seeds {text}: STOP must be larger than START')
-    return range(start, stop)
 
 
 def main(argv=None):

@@ -56,12 +56,14 @@ def summarise(score, seeds):
 
 
 def parse_seeds(text):
+    """Return the seeds ``START:STOP`` as a range (an argparse type; the benchmarks share it)."""
     try:
         start, stop = (int(x) for x in text.split(':'))
     except ValueError:
-        sys.exit(f'bench_tracker: --seeds wants START:STOP (for example 1000:1200), got {text!r}')
+        raise argparse.ArgumentTypeError(
+            f'wants START:STOP (for example 2000:2200), got {text!r}') from None
     if stop <= start:
-        sys.exit(f'bench_tracker: --seeds {text}: STOP must be larger than START')
+        raise argparse.ArgumentTypeError(f'{text}: STOP must be larger than START')
     return range(start, stop)
 
 
