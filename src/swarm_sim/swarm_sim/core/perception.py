@@ -166,12 +166,7 @@ class ObservationFilter:
             f = np.array([[1.0, dt], [0.0, 1.0]])
             q = self.accel_sigma ** 2 * np.array([[dt ** 3 / 3, dt ** 2 / 2],
                                                   [dt ** 2 / 2, dt]])
-            x = x @ f.T                          # predict: (K, A, 2)
-            p = f @ p @ f.T + q
-            s = p + np.eye(2) * r                # measured: position and velocity (H = I)
-            gain = p @ _inverse_2x2(s)
-            x = x + np.einsum('kaij,kaj->kai', gain, z - x)
-            p = p - gain @ p
+            x, p, _ = _kalman_step(x, p, z, f, q, r)
         x[new], p[new] = z[new], fresh[new]      # a new track starts at its first observation
         self._ids, self._x, self._p = ids.copy(), x, p
 
@@ -220,17 +215,7 @@ class ObservationFilter:
             f, q = self._motion_models(dt)
             log_likelihood = np.empty_like(c)
             for j in range(models):
-                xp = x0[j] @ f[j].T
-                pp = f[j] @ p0[j] @ f[j].T + q[j]
-                s = pp + np.eye(2) * r
-                s_inv = _inverse_2x2(s)
-                innovation = z - xp
-                gain = pp @ s_inv
-                x[j] = xp + np.einsum('kaij,kaj->kai', gain, innovation)
-                p[j] = pp - gain @ pp
-                det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
-                nis = np.einsum('kai,kaij,kaj->ka', innovation, s_inv, innovation)
-                log_likelihood[j] = -0.5 * (nis + np.log(det)).sum(axis=1)
+                x[j], p[j], log_likelihood[j] = _kalman_step(x0[j], p0[j], z, f[j], q[j], r)
             log_w = np.log(np.maximum(c, 1e-300)) + log_likelihood
             w = np.exp(log_w - log_w.max(axis=0))
             w /= w.sum(axis=0)
@@ -256,6 +241,26 @@ class ObservationFilter:
         x = x + gain * (z - x)
         self._static = (x, (1.0 - gain) * p)
         return x.copy()
+
+
+def _kalman_step(x, p, z, f, q, r):
+    """One predict and update of per-axis filters whose state is all measured (H = I).
+
+    ``x`` (K, A, 2) and ``p`` (K, A, 2, 2) the estimates, ``z`` (K, A, 2) the observations,
+    ``f`` and ``q`` (2, 2) the motion model, ``r`` the measurement variance. Returns the new
+    ``(x, p)`` and each row's log-likelihood of its observation (K,), both axes together, up
+    to a constant.
+    """
+    xp = x @ f.T
+    pp = f @ p @ f.T + q
+    s = pp + np.eye(2) * r
+    s_inv = _inverse_2x2(s)
+    innovation = z - xp
+    gain = pp @ s_inv
+    det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+    nis = np.einsum('kai,kaij,kaj->ka', innovation, s_inv, innovation)
+    return (xp + np.einsum('kaij,kaj->kai', gain, innovation), pp - gain @ pp,
+            -0.5 * (nis + np.log(det)).sum(axis=1))
 
 
 def _inverse_2x2(m):
