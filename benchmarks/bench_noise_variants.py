@@ -7,7 +7,8 @@ Filter and shield variants under perception noise, on the deployment scenario (i
 
 Each variant is a filter motion model (``cv``: today's Kalman filter; ``imm``: the
 interacting multiple model filter, ``swarm_sim.core.perception``) and shield settings
-(``swarm_sim.core.safety.SafetyParams``). Every variant flies the same seeds (the relays'
+(``swarm_sim.core.safety.SafetyParams``: the sigma rule as shipped, variants of it, the chance
+constraint ``ccEPSILON``, or no shield). Every variant flies the same seeds (the relays'
 noise draws are the seed's), and the table gives, per variant, the trials without a contact,
 the mean number of drones at the goal and the mean reward (Eq. 4.2): the trade-off curve of
 contact-free against at-goal that issue 29 asks for. Seeds 600-639 are the tune seeds of
@@ -36,6 +37,14 @@ VARIANTS = {
     'imm-handover1.5': ('imm', {'handover_sigmas': 1.5}),
     'imm-handover2': ('imm', {'handover_sigmas': 2.0}),
     'imm-d0.3': ('imm', {'distance': 0.3}),
+    'imm-noshield': ('imm', {'distance': 0.0}),
+    'kf-noshield': ('cv', {'distance': 0.0}),
+    # the chance constraint at several epsilons (SafetyParams.epsilon; no hand-over)
+    'imm-cc0.002': ('imm', {'epsilon': 0.002}),
+    'imm-cc0.005': ('imm', {'epsilon': 0.005}),
+    'imm-cc0.01': ('imm', {'epsilon': 0.01}),
+    'imm-cc0.02': ('imm', {'epsilon': 0.02}),
+    'kf-cc0.005': ('cv', {'epsilon': 0.005}),
 }
 
 _WORKER = {}

@@ -251,7 +251,9 @@ def test_dry_run_prints_a_command_per_node_and_starts_and_writes_nothing(tmp_pat
                                   '/drone0/*=taskset -c 0', '--noise', '0.3', timeout=120)
     assert result.returncode == 0, result.stderr[-3000:]
     head, *nodes = result.stdout.strip().splitlines()
-    assert head.startswith('deployment: 3 drones, ') and 'gnn (gnn_general_fast, shielded)' in head
+    # --noise alone: the model trained for noise, filtered at the noise's sigma (issue 29).
+    assert head.startswith('deployment: 3 drones, ') and 'gnn (gnn_robust, shielded)' in head
+    assert 'noise 0.3, filter sigma 0.3 (cv)' in head, head
     assert len(nodes) == 2 + 3 * 3, nodes   # simulator, metrics; relay, controller, PID each
     drone0 = [n for n in nodes if '__ns:=/drone0 ' in n]
     assert len(drone0) == 3 and all(n.startswith('taskset -c 0 ') for n in drone0), drone0
@@ -473,21 +475,21 @@ def test_the_gnn_flies_shielded_by_default(tmp_path, args, shielded):
     assert summary['shield'] is shielded
 
 
-def test_recommended_noisy_configuration_flies_a_noisy_episode_without_contact(tmp_path):
-    """docs/noise.md's configuration for noisy perception (gnn_robust, the relays' Kalman filter
-    at the noise's sigma, the shield as the GNN flies by default) on one fixed noisy episode of
-    the deployment scenario at sigma 0.8, through the composed graph in lockstep.
+def test_noise_alone_flies_the_noise_configuration_without_contact(tmp_path):
+    """``swarm_up --noise 0.8`` alone flies docs/noise.md's configuration for noisy perception
+    (gnn_robust, the controllers' Kalman filter at the noise's sigma, the shield as the GNN
+    flies by default) on one fixed noisy episode of the deployment scenario at sigma 0.8,
+    through the composed graph in lockstep.
 
     Seed 601 is one of the tune seeds (600-639) the configuration was chosen on; it flies this
     episode without contact (in-process: closest pair 0.39 m, 2 of 5 drones inside the 0.75 m
     tolerance, the others 0.77-1.57 m from the goal). At sigma 0.8 the swarm is kept safe more
     than packed: docs/noise.md has the held-out figures.
     """
-    result, summary, states = swarm_up(
-        tmp_path, '--model', 'gnn_robust', '--noise', '0.8', '--filter-sigma', '0.8', '--seed',
-        '601', '--compose')
+    result, summary, states = swarm_up(tmp_path, '--noise', '0.8', '--seed', '601', '--compose')
     assert result.returncode == 0, result.stderr[-3000:]
     assert summary['completed'] and summary['late_inputs'] == 0
+    assert summary['model'] == 'gnn_robust'   # the model trained for noise
     assert summary['shield'] is True and summary['filter_sigma'] == 0.8
     assert summary['filter_motion'] == 'cv'   # the default model of the neighbours' motion
     assert summary['noise']['position_sigma'] == 0.8

@@ -85,11 +85,10 @@ FLOWN_ELSEWHERE = [
      'tests/test_graph.py::test_swarm_reaches_the_goal_without_collisions'),
     (r'swarm_up --compose --record --output', 'src/swarm_sim/test/ros/test_recorder.py::'
                                                'test_recorded_flight_reads_back_completely'),
-    (r'swarm_up --noise 0.8 --filter-sigma 0.8\b',
-     'tests/test_live.py (noise and filter) and tests/test_graph.py::'
-     'test_recommended_noisy_configuration_flies_a_noisy_episode_without_contact'),
+    (r'swarm_up --noise 0.8 --output\b', 'tests/test_graph.py::'
+     'test_noise_alone_flies_the_noise_configuration_without_contact'),
     (r'--model gnn_robust --noise 0.8 --filter-sigma 0.8\b', 'tests/test_graph.py::'
-     'test_recommended_noisy_configuration_flies_a_noisy_episode_without_contact'),
+     'test_noise_alone_flies_the_noise_configuration_without_contact (the same flight)'),
     (r'--clock realtime --respawn\b',
      'tests/test_faults.py::test_killed_controller_hovers_then_rejoins_when_restarted'),
     (r'--dropout 0.5\b', 'tests/test_faults.py::'

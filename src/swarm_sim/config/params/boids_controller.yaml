@@ -52,9 +52,15 @@
     # safety shield: margin kept from obstacle surfaces [m]
     # float; range [0.0, 10.0]
     safety_obstacle_distance: 0.3
-    # safety shield: within this distance of the perceived goal the drone margins use
-    # safety_handover_sigmas instead of safety_sigmas (back to those by twice the distance), so a
-    # noisy swarm can pack at the goal [m]; 0: no hand-over
+    # safety shield: chance constraint, the largest probability allowed that a neighbour's true
+    # centre is within contact of the drone at the next tick, given its estimate; sets the drone
+    # margins (safety_distance at least); 0: the margins are safety_sigmas standard deviations with
+    # the hand-over near the goal
+    # float; range [0.0, 0.5]
+    safety_epsilon: 0.0
+    # safety shield (safety_epsilon 0 only): within this distance of the perceived goal the drone
+    # margins use safety_handover_sigmas instead of safety_sigmas (back to those by twice the
+    # distance), so a noisy swarm can pack at the goal [m]; 0: no hand-over
     # float; range [0.0, 100.0]
     safety_handover_radius: 0.75
     # safety shield: the standard deviations added to the drone margins near the goal

@@ -41,6 +41,9 @@
     # margin drawn outside the perceived obstacle surfaces [m]
     # float; range [0.0, 10.0]
     safety_obstacle_distance: 0.3
+    # shield chance constraint (as the controllers' safety_epsilon); 0: the sigma margins
+    # float; range [0.0, 0.5]
+    safety_epsilon: 0.0
     # shield hand-over radius around the perceived goal [m]
     # float; range [0.0, 100.0]
     safety_handover_radius: 0.75

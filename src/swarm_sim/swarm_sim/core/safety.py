@@ -45,16 +45,42 @@ goal, where a swarm packs slowly, a margin of 0.25 m + 2 x 0.35 m at sigma 0.8 i
 five drones can keep inside the 0.75 m goal tolerance, so the swarm would stay safe by never
 arriving (issue 18). Without noise the stds are 0 and the hand-over changes nothing.
 
+With ``epsilon`` > 0 (opt-in, issue 29) the drone margins are a chance constraint instead of a
+count of standard deviations, and the hand-over is not used. The drone
+knows its own position; neighbour j's is Gaussian about its estimate, with the filter's std
+s_j grown over one controller period (``horizon_s``, the time the command holds):
+s^2 = s_pos^2 + (horizon_s * s_vel)^2 (the position-velocity cross term is left out). Two
+drones touch when their centres come within ``contact_distance``. The margin is the smallest
+distance d at which the probability that j's true centre lies within ``contact_distance`` of
+the drone is at most ``epsilon``,
+
+    P(|X| < contact_distance) <= epsilon,   X ~ N(d e, s^2 I_2)
+
+(a Rice distribution: :func:`contact_probability`), and never less than ``distance``. So at
+epsilon 0.005 a neighbour that hovers, known to 0.17 m, is kept 0.50 m off, one in flight,
+known to 0.33 m, 0.76 m (the sigma rule: 0.59 and 0.91 m, 0.42 and 0.58 m within the
+hand-over). The margin is made to grow with s (its running maximum over s): the chance
+constraint alone would let a drone close in on a neighbour it knows almost nothing of (beyond
+about s = 0.7 m at epsilon 0.005), since a point that could be anywhere is unlikely to be at
+any one place. The follow credit is the mean perceived speed away (the velocity's doubt is in
+s). epsilon bounds the contact probability of one pair at one tick, given the estimates; the
+estimates' errors last for seconds, so it is not the chance of a contact in an episode: that is
+measured (``benchmarks/bench_noise_variants.py``, docs/noise.md). Measured there, it does not
+beat the sigma rule: at sigma 0.8 it lets more drones arrive for more contacts, at every
+epsilon tried (the trade-off curve in docs/noise.md), so the sigma rule stays the default.
+
 A controller-side check, like a drone's runtime assurance: it needs nothing but the drone's own
 state and its (filtered) observations, so it runs on every drone with any policy.
 """
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 
 SWEEPS = 10   # projection sweeps over the constraints
+STD_GRID = np.linspace(0.0, 3.0, 601)   # [m] the stds at which the chance margins are tabled
 
 
 @dataclass(frozen=True)
@@ -67,15 +93,24 @@ class SafetyParams:
     obstacle_distance: float = 0.3   # [m] margin kept from obstacle surfaces
     handover_radius: float = 0.75    # [m] near the goal the margins hand over (0: never)
     handover_sigmas: float = 1.0     # [-] the sigmas within handover_radius of the goal
+    epsilon: float = 0.0             # [-] chance constraint per pair and tick (0: sigma rule)
+    contact_distance: float = 0.12   # [m] centre distance at which two drones touch
+    horizon_s: float = 0.2           # [s] the estimate's doubt is grown over this time
 
     def __post_init__(self):
         for name in ('distance', 'sigmas', 'obstacle_distance', 'handover_radius',
-                     'handover_sigmas'):
+                     'handover_sigmas', 'contact_distance', 'horizon_s'):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f'safety {name} must be a finite number >= 0, got {value}')
         if not np.isfinite(self.gain) or self.gain <= 0:
             raise ValueError(f'safety gain must be a finite number > 0, got {self.gain}')
+        if not 0.0 <= self.epsilon < 1.0:
+            raise ValueError(f'safety epsilon must be a probability in [0, 1), got '
+                             f'{self.epsilon}')
+        if self.epsilon > 0 and self.contact_distance <= 0:
+            raise ValueError('safety contact_distance must be > 0 with a chance constraint '
+                             f'(epsilon {self.epsilon}), got {self.contact_distance}')
 
     @property
     def enabled(self):
@@ -92,6 +127,61 @@ class SafetyParams:
             return self.sigmas
         w = min(max(goal_distance / self.handover_radius - 1.0, 0.0), 1.0)
         return self.handover_sigmas + w * (self.sigmas - self.handover_sigmas)
+
+    def drone_margins(self, position_std, velocity_std=None, goal_distance=None):
+        """Return the margins [m] kept from other drones' estimated centres (K,).
+
+        ``position_std`` and ``velocity_std`` (K,) the estimates' doubt [m, m/s] (None: none of
+        the velocity); ``goal_distance`` the drone's distance to its estimated goal [m], for
+        the sigma rule's hand-over (None: no hand-over).
+        """
+        position_std = np.asarray(position_std, dtype=float)
+        if self.epsilon == 0.0:
+            return self.distance + self.sigmas_at(goal_distance) * position_std
+        velocity_std = (np.zeros_like(position_std) if velocity_std is None
+                        else np.asarray(velocity_std, dtype=float))
+        std = np.hypot(position_std, self.horizon_s * velocity_std)
+        chance = np.interp(std, STD_GRID, chance_margins(self.epsilon, self.contact_distance))
+        return np.maximum(self.distance, chance)
+
+
+def contact_probability(distance, std, contact_distance):
+    """Return P(|X| < contact_distance) for X ~ N(distance * e, std^2 I_2) (broadcast).
+
+    The chance that a neighbour estimated at ``distance`` [m] with a position std ``std``
+    [m] per axis truly lies within ``contact_distance`` [m]: the Rice distribution's CDF,
+    integrated numerically (midpoint rule, 64 points; exact to 1e-4 at the margins used).
+    """
+    d = np.asarray(distance, dtype=float)[..., None]
+    s = np.maximum(np.asarray(std, dtype=float), 1e-9)[..., None]
+    step = contact_distance / 64
+    rho = (np.arange(64) + 0.5) * step
+    x = rho * d / s ** 2
+    # I0(x) exp(-x), scaled so that it does not overflow: exact below 50, asymptotic above.
+    small = np.minimum(x, 50.0)
+    scaled = np.where(x < 50.0, np.i0(small) * np.exp(-small),
+                      (1 + 1 / (8 * np.maximum(x, 1.0))) / np.sqrt(2 * np.pi * np.maximum(x, 1.0)))
+    density = rho / s ** 2 * np.exp(-(rho - d) ** 2 / (2 * s ** 2)) * scaled
+    return density.sum(axis=-1) * step
+
+
+@lru_cache(maxsize=16)
+def chance_margins(epsilon, contact_distance):
+    """Return the chance-constraint margins [m] at the stds of ``STD_GRID``, read-only.
+
+    Per std, the smallest distance at which :func:`contact_probability` is at most
+    ``epsilon`` (bisection, to 1e-9 m), ``contact_distance`` at std 0; then the running
+    maximum over the std, so a doubtful estimate is never kept closer than a surer one.
+    """
+    std = STD_GRID[1:]
+    low, high = np.zeros_like(std), contact_distance + 10.0 * std
+    for _ in range(36):
+        mid = 0.5 * (low + high)
+        unsafe = contact_probability(mid, std, contact_distance) > epsilon
+        low, high = np.where(unsafe, mid, low), np.where(unsafe, high, mid)
+    margins = np.maximum.accumulate(np.r_[contact_distance, high])
+    margins.flags.writeable = False
+    return margins
 
 
 def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_radii,
@@ -119,8 +209,9 @@ def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_ra
     to_drones, to_obstacles = (np.linalg.norm(o, axis=1) for o in offsets)
     goal_distance = (None if goal is None else
                      float(np.linalg.norm(np.asarray(goal, dtype=float)[:2] - here)))
-    sigmas = params.sigmas_at(goal_distance)
-    margin_drones = params.distance + sigmas * np.asarray(others_std)[others]
+    others_vstd = None if velocity_std is None else np.asarray(velocity_std, dtype=float)[others]
+    margin_drones = params.drone_margins(np.asarray(others_std)[others], others_vstd,
+                                         goal_distance)
     margin_obstacles = (np.asarray(obstacle_radii, dtype=float) + params.obstacle_distance
                         + params.sigmas * np.asarray(obstacle_std))
     away = np.zeros(len(to_drones))
@@ -128,8 +219,8 @@ def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_ra
         toward = offsets[0] / np.maximum(to_drones, 1e-9)[:, None]
         moving = np.einsum('ij,ij->i', np.asarray(others_velocity, dtype=float)[others, :2],
                            toward)
-        if velocity_std is not None:
-            moving = moving - sigmas * np.asarray(velocity_std, dtype=float)[others]
+        if others_vstd is not None and params.epsilon == 0.0:   # the sigma rule's credit
+            moving = moving - params.sigmas_at(goal_distance) * others_vstd
         away = np.maximum(0.0, moving)
     bound = np.concatenate([
         np.maximum(0.0, params.gain * (to_drones - margin_drones)) + away,

@@ -203,20 +203,20 @@ class SceneBuilder:
         ]
 
 
-def shield_margins(safety, own, goal, position_std, obstacle_radii):
+def shield_margins(safety, own, goal, position_std, obstacle_radii, velocity_std=None):
     """Return the shield's margins ``(drones (K,), obstacles (M,))`` of one drone's view [m].
 
-    As :func:`swarm_sim.core.safety.shield` keeps them: ``distance + sigmas * std`` from each
-    other drone's estimated centre (the sigmas handed over near the goal), and ``radius +
-    obstacle_distance + sigmas * std`` from each obstacle's. ``safety`` a
+    As :func:`swarm_sim.core.safety.shield` keeps them
+    (:meth:`~swarm_sim.core.safety.SafetyParams.drone_margins` from each other drone's estimated
+    centre, ``radius + obstacle_distance + sigmas * std`` from each obstacle's). ``safety`` a
     :class:`~swarm_sim.core.safety.SafetyParams`; ``own`` (2+,) the drone's position; ``goal``
-    its estimated goal; ``position_std`` the filter's ``(others (K,), obstacles (M,))``.
+    its estimated goal; ``position_std`` the filter's ``(others (K,), obstacles (M,))`` and
+    ``velocity_std`` its (K,) velocity stds (None: zero).
     """
     others_std, obstacle_std = position_std
     goal_distance = float(np.linalg.norm(np.asarray(goal, dtype=float)[:2]
                                          - np.asarray(own, dtype=float)[:2]))
-    sigmas = safety.sigmas_at(goal_distance)
-    drones = safety.distance + sigmas * np.asarray(others_std, dtype=float)
+    drones = safety.drone_margins(others_std, velocity_std, goal_distance)
     obstacles = (np.asarray(obstacle_radii, dtype=float) + safety.obstacle_distance
                  + safety.sigmas * np.asarray(obstacle_std, dtype=float))
     return drones, obstacles

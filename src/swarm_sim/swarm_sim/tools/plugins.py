@@ -3,8 +3,9 @@
 A controller package declares itself through three entry-point groups of its ``setup.py``:
 
 - ``swarm_stack.controllers``: ``NAME = module:CONTROLLER``, a dict with the node's
-  ``package`` and ``executable``, the ``model_param`` that selects its model and the
-  ``default_model`` (``swarm_up --controller NAME``);
+  ``package`` and ``executable``, the ``model_param`` that selects its model, the
+  ``default_model`` (``swarm_up --controller NAME``) and, optionally, the ``noise_model``
+  it flies by default under perception noise (``swarm_up --noise S``);
 - ``swarm_stack.nodes``: ``PACKAGE.EXECUTABLE = module:NodeClass``, for composing the graph in
   one process;
 - ``swarm_stack.policies``: ``NAME = module:factory``, ``factory(model) -> policy``, the
@@ -25,6 +26,7 @@ class ControllerKind:
     executable: str
     model_param: str
     default_model: str
+    noise_model: str = ''   # the model for noisy perception; '': default_model
 
 
 def controllers():

@@ -78,14 +78,17 @@ def build_parser():
     parser.add_argument('--controller', choices=sorted(CONTROLLERS), default='gnn',
                         help='controller on every drone')
     parser.add_argument('--model', default=None,
-                        help='GNN checkpoint (name or path; default gnn_general_fast) or '
-                             'Boids preset (default: default)')
+                        help='GNN checkpoint (name or path; default gnn_general_fast, and '
+                             'gnn_robust, the model trained for noise, with --noise) or Boids '
+                             'preset (default: default)')
     parser.add_argument('--noise', type=float, default=0.0,
                         help='Gaussian sigma on what each drone perceives of the others, the '
-                             'goal and the obstacles [m, m/s]')
-    parser.add_argument('--filter-sigma', type=float, default=0.0, metavar='SIGMA',
+                             'goal and the obstacles [m, m/s]; the controllers then filter at '
+                             'that sigma and the GNN flies the model trained for noise, unless '
+                             '--filter-sigma and --model say otherwise')
+    parser.add_argument('--filter-sigma', type=float, default=None, metavar='SIGMA',
                         help='Kalman-filter what each controller perceives, assuming this noise '
-                             'sigma (swarm_sim.core.perception; e.g. the --noise value); '
+                             'sigma (swarm_sim.core.perception); default the --noise value; '
                              '0: no filter')
     parser.add_argument('--filter-motion', choices=MOTIONS, default='cv',
                         help="the filter's model of the other drones' motion: cv, one "
@@ -230,7 +233,8 @@ def _check_args(args):
         except ValueError as error:
             raise UsageError(f'--params-file: {error}') from None
     kind = CONTROLLERS[args.controller]
-    model = args.model or kind.default_model
+    model = args.model or (kind.noise_model if args.noise > 0 and kind.noise_model
+                           else kind.default_model)
     try:
         policy = policy_factory(args.controller)(model)
     except Exception as error:  # noqa: BLE001 - each policy has its own error types
@@ -830,6 +834,8 @@ def _main(argv):
     args = build_parser().parse_args(argv)
     if args.shield is None:   # the GNN flies shielded, as gnn_general_fast was benchmarked
         args.shield = args.controller == 'gnn'
+    if args.filter_sigma is None:   # a calibrated sensor: the filter assumes the noise injected
+        args.filter_sigma = args.noise
     try:
         scenario_file, scenario, model, policy = _check_args(args)
         reward = RewardParams.from_yaml(reward_config_path())

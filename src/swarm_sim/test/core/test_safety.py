@@ -1,14 +1,20 @@
-"""The safety shield (no ROS): no closing in inside the margin, the margin grows with doubt."""
+"""The safety shield (no ROS): no closing in inside the margin, the margin grows with doubt.
+
+Most tests below pin the sigma rule (``epsilon=0``), whose arithmetic is easy to write down;
+the chance constraint (the default) has tests of its own at the end.
+"""
 
 import numpy as np
 import pytest
 
+from swarm_sim.core import safety
 from swarm_sim.core.safety import SafetyParams, shield
 
 
 OWN = np.array([0.0, 0.0, 0.0, 0.0])   # x, y, vx, vy
 NO_OBSTACLES = (np.zeros((0, 3)), np.zeros(0))
-PARAMS = SafetyParams(gain=2.0)   # the arithmetic of the tests below is written for 2 s^-1
+# The arithmetic of the tests below is written for 2 s^-1 and the sigma rule.
+PARAMS = SafetyParams(gain=2.0, epsilon=0.0)
 
 
 def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle_std=None,
@@ -125,7 +131,7 @@ def test_near_the_goal_the_margin_hands_over_to_fewer_sigmas():
     # so no closing in at all; within 0.75 m of the goal, 1 sigma (0.6 m) leaves
     # gain * 0.1 = 0.2 m/s of it; 0.9 m from it, 1.2 sigmas (0.67 m) leave 0.06 m/s; twice
     # 0.75 m out it is 2 sigmas again.
-    params = SafetyParams(gain=2.0, handover_radius=0.75, handover_sigmas=1.0)
+    params = SafetyParams(gain=2.0, handover_radius=0.75, handover_sigmas=1.0, epsilon=0.0)
     ahead, std = [[0.7, 0.0]], np.array([0.35])
     assert shielded([1.0, 0.0], ahead, std, params=params)[0] == pytest.approx(0.0, abs=1e-12)
     for goal, closing in (([0.5, 0.0], 0.2), ([1.5, 0.0], 0.0), ([0.9, 0.0], 0.06)):
@@ -134,7 +140,7 @@ def test_near_the_goal_the_margin_hands_over_to_fewer_sigmas():
     assert params.sigmas_at(0.3) == 1.0 and params.sigmas_at(1.125) == 1.5
     assert params.sigmas_at(2.0) == params.sigmas_at(None) == 2.0
     # Without a hand-over radius the goal changes nothing.
-    never = SafetyParams(gain=2.0, handover_radius=0.0)
+    never = SafetyParams(gain=2.0, handover_radius=0.0, epsilon=0.0)
     plain = shielded([1.0, 0.0], ahead, std, goal=[0.5, 0.0], params=never)
     np.testing.assert_array_equal(plain, shielded([1.0, 0.0], ahead, std, params=never))
     # Without noise (stds 0) the hand-over changes nothing either.
@@ -146,7 +152,56 @@ def test_near_the_goal_the_margin_hands_over_to_fewer_sigmas():
     ({'distance': -0.1}, 'distance must be'), ({'handover_sigmas': -1.0}, 'handover_sigmas'),
     ({'sigmas': float('nan')}, 'sigmas must be'),
     ({'gain': 0.0}, 'gain must be'), ({'obstacle_distance': float('inf')}, 'obstacle_distance'),
+    ({'epsilon': 1.0}, 'epsilon must be'), ({'epsilon': -0.01}, 'epsilon must be'),
+    ({'epsilon': 0.01, 'contact_distance': 0.0}, 'contact_distance must be > 0'),
+    ({'horizon_s': -0.2}, 'horizon_s must be'),
 ])
 def test_bad_safety_settings_are_refused(changes, message):
     with pytest.raises(ValueError, match=message):
         SafetyParams(**changes)
+
+
+def test_the_contact_probability_is_the_monte_carlo_one():
+    rng = np.random.default_rng(7)
+    for distance, std in ((0.0, 0.1), (0.3, 0.1), (0.5, 0.33), (0.2, 0.02)):
+        x = rng.normal(0.0, std, size=(400_000, 2)) + [distance, 0.0]
+        sampled = np.mean(np.hypot(x[:, 0], x[:, 1]) < 0.12)
+        exact = safety.contact_probability(distance, std, 0.12)
+        assert exact == pytest.approx(sampled, abs=4 * np.sqrt(sampled * (1 - sampled) / len(x))
+                                      + 1e-4), (distance, std)
+
+
+def test_at_the_chance_margin_the_contact_probability_is_epsilon():
+    margins = safety.chance_margins(0.005, 0.12)
+    assert margins[0] == 0.12    # known exactly: the drones' contact distance
+    for std in (0.05, 0.17, 0.33):
+        margin = np.interp(std, safety.STD_GRID, margins)
+        assert safety.contact_probability(margin, std, 0.12) == pytest.approx(0.005, rel=0.02), std
+    # A doubtful estimate is never kept closer than a surer one (the running maximum).
+    assert np.all(np.diff(margins) >= 0)
+
+
+def test_the_chance_constraint_keeps_a_hovering_neighbour_closer_than_a_moving_one():
+    # Known to 0.17 m (a neighbour that hovers, 5 s of sigma 0.8): 0.50 m; known to 0.33 m
+    # (one in flight): 0.76 m. The sigma rule's 0.25 m + 2 sigmas would be 0.59 and 0.91 m.
+    params = SafetyParams(epsilon=0.005, horizon_s=0.0)
+    hover, moving = params.drone_margins([0.17, 0.33])
+    assert hover == pytest.approx(0.496, abs=0.005) and moving == pytest.approx(0.757, abs=0.005)
+    # The velocity's doubt over the horizon widens it; without noise the floor holds.
+    grown = SafetyParams(epsilon=0.005, horizon_s=0.2).drone_margins([0.17], [0.5])[0]
+    assert grown == pytest.approx(params.drone_margins([np.hypot(0.17, 0.1)])[0])
+    assert SafetyParams().drone_margins([0.0])[0] == SafetyParams().distance
+
+
+def test_with_the_chance_constraint_a_drone_stops_at_its_margin_and_follows_at_the_mean_speed():
+    params = SafetyParams(gain=2.0, epsilon=0.005, horizon_s=0.0)
+    margin = params.drone_margins([0.33])[0]
+    std = np.array([0.33])
+    for gap, closing in ((margin + 0.2, 0.4), (margin, 0.0), (margin - 0.1, 0.0)):
+        out = shielded([2.0, 0.0], [[gap, 0.0]], std, params=params)
+        assert out[0] == pytest.approx(closing, abs=1e-9), gap
+    # Inside the margin it may follow a neighbour flying away at its perceived speed: the doubt
+    # of that speed is in the margin already, not taken off the credit again.
+    out = shielded([2.0, 0.0], [[margin - 0.1, 0.0]], std, params=params,
+                   others_velocity=[[1.0, 0.0]], velocity_std=[0.4])
+    assert out[0] == pytest.approx(1.0)

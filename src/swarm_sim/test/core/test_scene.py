@@ -75,12 +75,15 @@ def test_perceived_view_leaves_out_the_drone_itself_and_draws_its_margins():
 def test_drawn_margin_is_the_one_the_shield_keeps():
     # A drone flying straight at a neighbour whose estimate is 0.1 m uncertain: the shield
     # lets it close in up to the drawn margin and not beyond.
-    params = SafetyParams(handover_radius=0.0)
     std = (np.array([0.1]), np.zeros(0))
     goal = np.array([10.0, 0.0, 1.0])
-    margin, _ = shield_margins(params, [0.0, 0.0], goal, std, np.zeros(0))
-    assert margin[0] == params.distance + params.sigmas * 0.1
-    for gap, closing in ((margin[0] + 0.2, True), (margin[0], False), (margin[0] - 0.05, False)):
-        v = shield([1.0, 0.0], 0, [0.0, 0.0, 0.0, 0.0], [1], [[gap, 0.0, 1.0]], np.zeros((0, 3)),
-                   np.zeros(0), std, params, goal=goal)
-        assert (v[0] > 1e-9) == closing, (gap, v)
+    for params in (SafetyParams(), SafetyParams(handover_radius=0.0, epsilon=0.0)):
+        margin, _ = shield_margins(params, [0.0, 0.0], goal, std, np.zeros(0), np.array([0.3]))
+        if params.epsilon == 0.0:
+            assert margin[0] == params.distance + params.sigmas * 0.1
+        for gap, closing in ((margin[0] + 0.2, True), (margin[0], False),
+                             (margin[0] - 0.05, False)):
+            v = shield([1.0, 0.0], 0, [0.0, 0.0, 0.0, 0.0], [1], [[gap, 0.0, 1.0]],
+                       np.zeros((0, 3)), np.zeros(0), std, params, velocity_std=np.array([0.3]),
+                       goal=goal)
+            assert (v[0] > 1e-9) == closing, (params, gap, v)

@@ -69,10 +69,16 @@ COMMON_PARAMS = [
           'safety shield: closing speed allowed per metre outside a margin [1/s]', 0.01, 100.0),
     Param('safety_obstacle_distance', SafetyParams.obstacle_distance,
           'safety shield: margin kept from obstacle surfaces [m]', 0.0, 10.0),
+    Param('safety_epsilon', SafetyParams.epsilon,
+          'safety shield: chance constraint, the largest probability allowed that a '
+          "neighbour's true centre is within contact of the drone at the next tick, given "
+          'its estimate; sets the drone margins (safety_distance at least); 0: the margins are '
+          'safety_sigmas standard deviations with the hand-over near the goal', 0.0, 0.5),
     Param('safety_handover_radius', SafetyParams.handover_radius,
-          'safety shield: within this distance of the perceived goal the drone margins use '
-          'safety_handover_sigmas instead of safety_sigmas (back to those by twice the '
-          'distance), so a noisy swarm can pack at the goal [m]; 0: no hand-over', 0.0, 100.0),
+          'safety shield (safety_epsilon 0 only): within this distance of the perceived goal '
+          'the drone margins use safety_handover_sigmas instead of safety_sigmas (back to '
+          'those by twice the distance), so a noisy swarm can pack at the goal [m]; 0: no '
+          'hand-over', 0.0, 100.0),
     Param('safety_handover_sigmas', SafetyParams.handover_sigmas,
           'safety shield: the standard deviations added to the drone margins near the goal',
           0.0, 10.0),
@@ -99,7 +105,9 @@ class ControllerNode(Node):
         self.policy = self.make_policy(cfg)
         self.safety = SafetyParams(cfg['safety_distance'], cfg['safety_sigmas'],
                                    cfg['safety_gain'], cfg['safety_obstacle_distance'],
-                                   cfg['safety_handover_radius'], cfg['safety_handover_sigmas'])
+                                   cfg['safety_handover_radius'], cfg['safety_handover_sigmas'],
+                                   epsilon=cfg['safety_epsilon'],
+                                   horizon_s=1.0 / cfg['ctrl_hz'])
         self.pipeline = DronePipeline(self.drone_id, self.policy, cfg['filter_sigma'],
                                       self.safety, cfg['max_speed'],
                                       filter_motion=cfg['filter_motion'])

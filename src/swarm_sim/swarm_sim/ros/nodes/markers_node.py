@@ -62,6 +62,9 @@ class MarkersNode(Node):
               'standard deviations of the estimates added to the drawn margins', 0.0, 10.0),
         Param('safety_obstacle_distance', SafetyParams.obstacle_distance,
               'margin drawn outside the perceived obstacle surfaces [m]', 0.0, 10.0),
+        Param('safety_epsilon', SafetyParams.epsilon,
+              "shield chance constraint (as the controllers' safety_epsilon); 0: the sigma "
+              'margins', 0.0, 0.5),
         Param('safety_handover_radius', SafetyParams.handover_radius,
               'shield hand-over radius around the perceived goal [m]', 0.0, 100.0),
         Param('safety_handover_sigmas', SafetyParams.handover_sigmas,
@@ -76,6 +79,8 @@ class MarkersNode(Node):
         self.cfg = cfg
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.safety = SafetyParams(cfg['safety_distance'], cfg['safety_sigmas'],
+                                   epsilon=cfg['safety_epsilon'],
+                                   horizon_s=1.0 / cfg['ctrl_hz'],
                                    obstacle_distance=cfg['safety_obstacle_distance'],
                                    handover_radius=cfg['safety_handover_radius'],
                                    handover_sigmas=cfg['safety_handover_sigmas'])
@@ -142,7 +147,7 @@ class MarkersNode(Node):
             seen.time, ids, seen.position[alive], seen.velocity[alive], world.goal,
             world.obstacle_centres)
         margins = shield_margins(self.safety, self._own, goal, self.filter.position_std(),
-                                 world.obstacle_radii)
+                                 world.obstacle_radii, self.filter.velocity_std())
         self._perceived = Perceived(self.cfg['perceived_drone'], ids, position, margins[0],
                                     obstacles, margins[1])
 
