@@ -68,6 +68,7 @@ SHORTER = [
     (r'^python benchmarks/bench_tracker\.py\b', ['--seeds', '2000:2004', '--sigmas', '0.8']),
     (r'^python benchmarks/bench_noise_variants\.py\b',
      ['--seeds', '600:601', '--variants', 'kf,imm', '--workers', '1']),
+    (r'^python benchmarks/bench_tracker_flight\.py\b', ['--seeds', '1200:1201', '--workers', '1']),
     (r'^ros2 run swarm_gnn_controller train_rl\b',
      ['--episodes', '2', '--pretrain-episodes', '2', '--n-envs', '2', '--eval-episodes', '1']),
     (r'^ros2 run swarm_gnn_controller train\b', ['--curriculum', '1:1']),
