@@ -69,13 +69,14 @@ def realtime_worker(n, duration, executor_kind):
 
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import EpisodeSpec
     from swarm_sim.ros.lifecycle import make_executor
     from swarm_sim.tools.bringup import ComposedGraph, plan_graph
 
     rclpy.init()
     path = scenario_path('deployment')
     scenario = load_scenario(path, {'n_drones': n, 'clock': 'realtime', 'duration_s': duration})
-    specs = plan_graph(path, scenario, 'gnn')
+    specs = plan_graph(path, scenario, EpisodeSpec(controller='gnn'))
     # No recorder in this process: the simulator waits for relays and metrics only.
     specs[0] = type(specs[0])(**{**specs[0].__dict__, 'params': tuple(
         (k, n + 1 if k == 'min_state_subscribers' else v) for k, v in specs[0].params)})

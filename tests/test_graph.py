@@ -234,6 +234,7 @@ def test_a_node_that_dies_during_start_up_fails_the_run_at_once_naming_it(tmp_pa
     (['--model', 'no_such_model'], 'no_such_model'),
     (['--noise', '-0.5'], '--noise -0.5'),
     (['--drones', '100'], '100 drones as one process per node start 302 processes'),
+    (['--spec', '/nonexistent/spec.yaml'], '--spec /nonexistent/spec.yaml: cannot read'),
 ])
 def test_bad_input_is_one_line_and_starts_nothing(tmp_path, args, message):
     out = tmp_path / 'run'
@@ -243,6 +244,31 @@ def test_bad_input_is_one_line_and_starts_nothing(tmp_path, args, message):
     assert len(lines) == 1 and lines[0].startswith('error:') and message in lines[0], \
         result.stderr
     assert summary is None and not (out / 'logs').exists()
+
+
+def test_a_run_folders_spec_flies_that_run_again_and_the_flags_given_win(tmp_path):
+    """Each run folder has the run's episode spec (swarm_sim.core.spec); ``--spec`` flies it
+    again, bit for bit, and a flag given beside it wins over the file."""
+    from swarm_sim.core.spec import load_spec
+
+    first, summary, states = swarm_up(tmp_path / 'a', '--transport', 'inproc', '--noise', '0.8',
+                                      '--seed', '601', '--duration', '3')
+    assert first.returncode == 0, first.stderr[-3000:]
+    spec = load_spec(tmp_path / 'a' / 'spec.yaml')
+    assert (spec.model, spec.seed, spec.transport) == ('gnn_robust', 601, 'inproc')
+    assert spec.noise.position_sigma == 0.8 and spec.perception.filter_sigma == 0.8
+    assert spec.shielded
+    again, summary_again, states_again = swarm_up(tmp_path / 'b', '--spec',
+                                                  str(tmp_path / 'a' / 'spec.yaml'))
+    assert again.returncode == 0, again.stderr[-3000:]
+    np.testing.assert_array_equal(states_again['position'], states['position'])
+    assert summary_again['episode_reward'] == summary['episode_reward']
+    other, summary_other, _ = swarm_up(tmp_path / 'c', '--spec',
+                                       str(tmp_path / 'a' / 'spec.yaml'), '--seed', '602',
+                                       '--no-shield')
+    assert other.returncode == 0, other.stderr[-3000:]
+    assert summary_other['seed'] == 602 and summary_other['shield'] is False
+    assert summary_other['filter_sigma'] == 0.8 and summary_other['model'] == 'gnn_robust'
 
 
 def test_dry_run_prints_a_command_per_node_and_starts_and_writes_nothing(tmp_path):
@@ -268,13 +294,14 @@ def test_injected_noise_changes_only_that_drones_view(ros_context):
     from swarm_msgs.msg import SwarmState
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import EpisodeSpec
     from swarm_sim.ros import qos
     from swarm_sim.ros.lifecycle import make_executor
     from swarm_sim.tools.bringup import ComposedGraph, plan_graph
 
     path = scenario_path('deployment')
     scenario = load_scenario(path, {'clock': 'realtime', 'duration_s': 60.0})
-    specs = plan_graph(path, scenario, 'boids')
+    specs = plan_graph(path, scenario, EpisodeSpec(controller='boids'))
     executor = make_executor('single', context=ros_context)
     graph = ComposedGraph(specs, executor, context=ros_context)
     graph.start()
@@ -330,10 +357,12 @@ def test_process_graph_starts_the_drones_once_the_simulator_is_heard(tmp_path):
     """Process per node: the simulator first, the rest once the caller hears it (or never)."""
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import EpisodeSpec
     from swarm_sim.tools.bringup import plan_graph, ProcessGraph
 
     path = scenario_path('deployment')
-    graph = ProcessGraph(plan_graph(path, load_scenario(path), 'boids'), tmp_path / 'logs')
+    graph = ProcessGraph(plan_graph(path, load_scenario(path), EpisodeSpec(controller='boids')),
+                         tmp_path / 'logs')
     asked = []
 
     def never_heard():
@@ -356,10 +385,11 @@ def test_process_graph_stops_a_node_whose_prefix_command_exited_first(tmp_path):
     node is still in its process group, and stop() ends the whole group."""
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import EpisodeSpec
     from swarm_sim.tools.bringup import plan_graph, ProcessGraph
 
     path = scenario_path('deployment')
-    metrics = [s for s in plan_graph(path, load_scenario(path), 'boids')
+    metrics = [s for s in plan_graph(path, load_scenario(path), EpisodeSpec(controller='boids'))
                if s.executable == 'metrics_node']
     graph = ProcessGraph(metrics, tmp_path / 'logs', [('*', ['sh', '-c', '"$@" & exit 0', 'sh'])])
     graph.start()

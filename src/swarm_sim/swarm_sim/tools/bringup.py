@@ -64,30 +64,44 @@ class NodeSpec:
         return args
 
 
-def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None, seed=None,
-               filter_sigma=0.0, shield=False, recording=False, markers=False,
-               params_file=None, startup_timeout_s=None, filter_motion='cv'):
+def resolve_model(episode):
+    """Return ``episode`` (an EpisodeSpec) with its model named: the controller's default.
+
+    Under perception noise (any sigma of the relays > 0) the default is the model the
+    controller package declares for noise (``noise_model``), if it has one.
+    """
+    from dataclasses import replace as replace_field
+
+    if episode.model:
+        return episode
+    kind = CONTROLLERS[episode.controller]
+    n = episode.noise
+    noisy = max(n.position_sigma, n.velocity_sigma, n.goal_sigma, n.obstacle_sigma) > 0
+    return replace_field(episode, model=kind.noise_model if noisy and kind.noise_model
+                         else kind.default_model)
+
+
+def plan_graph(scenario_file, scenario, episode=None, recording=False, markers=False,
+               params_file=None, startup_timeout_s=None):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
-    ``noise`` is a :class:`swarm_sim.core.noise.NoiseParams` for every relay; ``seed`` seeds the
-    episode and, combined with each drone id, its relay's noise; ``filter_sigma`` is every
-    controller's observation filter (0: none) and ``filter_motion`` its model of the others'
-    motion (``'cv'`` or ``'imm'``); ``shield`` turns on every controller's safety
-    shield with the defaults of :class:`swarm_sim.core.safety.SafetyParams`; ``recording``: the
-    bring-up's node records the flight, so step 0 also waits for the recorder's subscription;
-    ``markers``: the graph has a markers node (``/swarm/markers``, drawing drone 0's view);
-    ``params_file`` goes to every node as ``--params-file``, under the graph's own values: what
-    the graph sets (the scenario, its drone count, clock, seed and rates, the noise, the model,
-    the filter and the shield) wins over the file (see :func:`check_params_file`);
-    ``startup_timeout_s``: the simulator's (None: its default, 30 s + 3 s per drone).
+    ``episode`` (a :class:`swarm_sim.core.spec.EpisodeSpec`; default its defaults) gives the
+    controller and its model, every relay's noise, every controller's filter and shield
+    (:func:`swarm_sim.core.spec.controller_parameters`); the scenario, loaded with the spec's
+    overrides, gives the drone count, clock, seed and rates (the seed, combined with each
+    drone id, seeds its relay's noise). ``recording``: the bring-up's node records the flight,
+    so step 0 also waits for the recorder's subscription; ``markers``: the graph has a markers
+    node (``/swarm/markers``, drawing drone 0's view); ``params_file`` goes to every node as
+    ``--params-file``, under the graph's own values: what the graph sets (the scenario, its
+    drone count, clock, seed and rates, the noise, the model, the filter and the shield) wins
+    over the file (see :func:`check_params_file`); ``startup_timeout_s``: the simulator's
+    (None: its default, 30 s + 3 s per drone).
     """
-    from swarm_sim.core.noise import NoiseParams
-    from swarm_sim.core.safety import SafetyParams
+    from swarm_sim.core.spec import controller_parameters, EpisodeSpec, relay_parameters
 
-    kind = CONTROLLERS[controller]
-    model = model or kind.default_model
-    noise = noise or NoiseParams()
-    seed = scenario.seed if seed is None else int(seed)
+    episode = resolve_model(EpisodeSpec() if episode is None else episode)
+    kind = CONTROLLERS[episode.controller]
+    seed = scenario.seed
     clock = scenario.clock
     rates = (('clock', clock), ('pid_hz', scenario.pid_hz))
     # Step 0 waits for the whole graph: each odom read by a PID and a controller, the states by
@@ -106,14 +120,12 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
         NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',
                  (*rates, ('use_sim_time', True))),
     ]
-    if markers:
+    perception = controller_parameters(episode)
+    if markers:   # drone 0's view as its controller has it (the markers node has no gain)
         specs.append(NodeSpec('swarm_sim', 'markers_node', 'markers', '/swarm', (
             *rates, ('ctrl_hz', scenario.ctrl_hz), ('use_sim_time', True),
-            ('filter_sigma', float(filter_sigma)), ('filter_motion', filter_motion),
-            ('safety_distance', SafetyParams().distance if shield else 0.0))))
-    noise_params = tuple((name, getattr(noise, name)) for name in (
-        'position_sigma', 'velocity_sigma', 'goal_sigma', 'obstacle_sigma', 'model', 'dropout',
-        'delay_steps'))
+            *((k, v) for k, v in perception if k != 'safety_gain'))))
+    noise_params = relay_parameters(episode)
     for i in range(scenario.n_drones):
         ns = f'/drone{i}'
         common = (*rates, ('use_sim_time', True))
@@ -121,10 +133,8 @@ def plan_graph(scenario_file, scenario, controller='gnn', model=None, noise=None
             NodeSpec('swarm_sim', 'noise_relay', 'noise_relay', ns,
                      (*common, ('publish_hz', scenario.ctrl_hz), ('seed', seed), *noise_params)),
             NodeSpec(kind.package, kind.executable, 'controller', ns,
-                     (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, model),
-                      ('filter_sigma', float(filter_sigma)),
-                      ('filter_motion', filter_motion),
-                      ('safety_distance', SafetyParams().distance if shield else 0.0))),
+                     (*common, ('ctrl_hz', scenario.ctrl_hz), (kind.model_param, episode.model),
+                      *perception)),
             NodeSpec('swarm_sim', 'pid_node', 'pid', ns,
                      (*common, ('ctrl_hz', scenario.ctrl_hz))),
         ]
@@ -153,7 +163,9 @@ def check_params_file(params_file, scenario, controller='gnn', markers=False):
 
     sections = [(str(params_file), pattern, values)
                 for pattern, values in read_params_file(params_file)]
-    for spec in plan_graph('', scenario, controller, markers=markers):
+    from swarm_sim.core.spec import EpisodeSpec
+
+    for spec in plan_graph('', scenario, EpisodeSpec(controller=controller), markers=markers):
         params = node_class(spec.package, spec.executable).PARAMS
         by_name = {param.name: param for param in params}
         given = {}

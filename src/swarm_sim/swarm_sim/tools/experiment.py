@@ -291,9 +291,11 @@ def _swarm_up(task, run_dir, scenario_file, controller, model, sigma, seed, n_dr
         command += ['--drones', str(n_drones)]
     command += ['--controller', kind, '--model', model, '--noise', repr(sigma), '--seed',
                 str(seed), '--output', str(run_dir)]
+    # The suffixes decide, not swarm_up's defaults (which filter at --noise and shield the GNN).
+    command += ['--filter-sigma', repr(sigma) if filtered else '0']
     if filtered:
-        command += ['--filter-sigma', repr(sigma), '--filter-motion', filtered]
-    command += ['--shield' if shielded else '--no-shield']   # the suffix decides, not the default
+        command += ['--filter-motion', filtered]
+    command += ['--shield' if shielded else '--no-shield']
     if duration:
         command += ['--duration', repr(duration)]
     result = subprocess.run(command, capture_output=True, text=True, timeout=1800)

@@ -31,12 +31,14 @@ def graph_nodes():
     """Return ``{(package, executable): NodeSpec}`` of every node kind the bring-up starts."""
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import EpisodeSpec
     from swarm_sim.tools.bringup import CONTROLLERS, plan_graph
 
     scenario = load_scenario(scenario_path('deployment'), {'n_drones': 1})
     found = {}
     for controller in sorted(CONTROLLERS):
-        for spec in plan_graph('', scenario, controller, markers=True):
+        for spec in plan_graph('', scenario, EpisodeSpec(controller=controller),
+                               markers=True):
             found.setdefault((spec.package, spec.executable), spec)
     return found
 

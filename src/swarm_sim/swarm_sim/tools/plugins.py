@@ -5,7 +5,8 @@ A controller package declares itself through three entry-point groups of its ``s
 - ``swarm_stack.controllers``: ``NAME = module:CONTROLLER``, a dict with the node's
   ``package`` and ``executable``, the ``model_param`` that selects its model, the
   ``default_model`` (``swarm_up --controller NAME``) and, optionally, the ``noise_model``
-  it flies by default under perception noise (``swarm_up --noise S``);
+  it flies by default under perception noise (``swarm_up --noise S``) and whether it flies
+  with the safety shield by default (``shield``);
 - ``swarm_stack.nodes``: ``PACKAGE.EXECUTABLE = module:NodeClass``, for composing the graph in
   one process;
 - ``swarm_stack.policies``: ``NAME = module:factory``, ``factory(model) -> policy``, the
@@ -27,6 +28,7 @@ class ControllerKind:
     model_param: str
     default_model: str
     noise_model: str = ''   # the model for noisy perception; '': default_model
+    shield: bool = False    # whether it flies with the safety shield unless told otherwise
 
 
 def controllers():

@@ -22,7 +22,6 @@ import numpy as np
 
 from swarm_sim.core.arrays import check_ids, MessageError
 from swarm_sim.core.lockstep import ReadyRoster
-from swarm_sim.core.noise import NoiseParams
 from swarm_sim.core.perception import MOTIONS
 from swarm_sim.core.resources import reward_config_path, scenario_path
 from swarm_sim.core.reward import EpisodeMetrics, RewardParams
@@ -39,6 +38,7 @@ from swarm_sim.tools.bringup import (
     parse_prefix,
     plan_graph,
     ProcessGraph,
+    resolve_model,
 )
 from swarm_sim.tools.plugins import policy_factory
 from swarm_sim.tools.run_output import prepare_output_dir, write_run_folder
@@ -70,27 +70,33 @@ def build_parser():
         epilog='example: ros2 run swarm_sim swarm_up --drones 5 --controller gnn --model '
                'gnn_noise --noise 0.2 --output results/run',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument('--scenario', default='deployment',
-                        help='scenario YAML: a path, or the name of an installed one')
+    parser.add_argument('--spec', metavar='FILE', default=None,
+                        help="episode spec YAML (swarm_sim.core.spec; a run folder's spec.yaml "
+                             'flies that run again); the flags below that are given win over '
+                             'it')
+    parser.add_argument('--scenario', default=None,
+                        help='scenario YAML: a path, or the name of an installed one '
+                             '(default: deployment)')
     parser.add_argument('--output', default='results/run', help='run folder to write')
-    parser.add_argument('--drones', type=int, default=0,
-                        help=f"number of drones (1..{MAX_DRONES}); 0 keeps the scenario's")
-    parser.add_argument('--controller', choices=sorted(CONTROLLERS), default='gnn',
-                        help='controller on every drone')
+    parser.add_argument('--drones', type=int, default=None,
+                        help=f"number of drones (1..{MAX_DRONES}); 0 keeps the scenario's "
+                             '(default)')
+    parser.add_argument('--controller', choices=sorted(CONTROLLERS), default=None,
+                        help='controller on every drone (default: gnn)')
     parser.add_argument('--model', default=None,
                         help='GNN checkpoint (name or path; default gnn_general_fast, and '
                              'gnn_robust, the model trained for noise, with --noise) or Boids '
                              'preset (default: default)')
-    parser.add_argument('--noise', type=float, default=0.0,
+    parser.add_argument('--noise', type=float, default=None,
                         help='Gaussian sigma on what each drone perceives of the others, the '
                              'goal and the obstacles [m, m/s]; the controllers then filter at '
                              'that sigma and the GNN flies the model trained for noise, unless '
-                             '--filter-sigma and --model say otherwise')
+                             '--filter-sigma and --model say otherwise (default: 0)')
     parser.add_argument('--filter-sigma', type=float, default=None, metavar='SIGMA',
                         help='Kalman-filter what each controller perceives, assuming this noise '
                              'sigma (swarm_sim.core.perception); default the --noise value; '
                              '0: no filter')
-    parser.add_argument('--filter-motion', choices=MOTIONS, default='cv',
+    parser.add_argument('--filter-motion', choices=MOTIONS, default=None,
                         help="the filter's model of the other drones' motion: cv, one "
                              'constant-velocity Kalman filter (default); imm, an interacting '
                              'multiple model filter (manoeuvring, steady or hovering) whose '
@@ -101,18 +107,19 @@ def build_parser():
                              '(swarm_sim.core.safety): keep a margin from the perceived drones '
                              'and '
                              'obstacles that grows with the uncertainty of --filter-sigma; '
-                             'default: on for the GNN (as gnn_general_fast was benchmarked), '
-                             'off for the Boids expert')
-    parser.add_argument('--dropout', type=float, default=0.0,
+                             "default: the controller package's (on for the GNN, as "
+                             'gnn_general_fast was benchmarked; off for the Boids expert)')
+    parser.add_argument('--dropout', type=float, default=None,
                         help="probability that a relay does not refresh a drone's observation "
-                             '(it keeps the last one, as a lossy radio would)')
+                             '(it keeps the last one, as a lossy radio would; default: 0)')
     parser.add_argument('--seed', type=int, default=None, help="seed; default the scenario's")
     parser.add_argument('--duration', type=float, default=None,
                         help="episode length [s sim time]; default the scenario's")
     parser.add_argument('--clock', choices=('lockstep', 'realtime'), default=None,
                         help="clock mode; default the scenario's")
-    parser.add_argument('--transport', choices=('ros', 'inproc'), default='ros',
-                        help='ros: the ROS 2 graph; inproc: the same cores without ROS')
+    parser.add_argument('--transport', choices=('ros', 'inproc'), default=None,
+                        help='ros: the ROS 2 graph (default); inproc: the same cores without '
+                             'ROS')
     parser.add_argument('--compose', action='store_true',
                         help='compose every node in this process instead of a process per node')
     parser.add_argument('--record', action='store_true',
@@ -160,20 +167,84 @@ def build_parser():
     return parser
 
 
-def _check_args(args):
-    if args.drones < 0 or args.drones > MAX_DRONES:
+def _check_flags(args):
+    """Raise UsageError, naming the flag, for a flag given with a value out of range."""
+    if args.drones is not None and not 0 <= args.drones <= MAX_DRONES:
         raise UsageError(f'--drones {args.drones}: give a count between 1 and {MAX_DRONES} '
                          '(0 keeps the scenario)')
-    if not math.isfinite(args.noise) or args.noise < 0:
+    if args.noise is not None and (not math.isfinite(args.noise) or args.noise < 0):
         raise UsageError(f'--noise {args.noise}: a sigma must be a finite number >= 0')
-    if not math.isfinite(args.filter_sigma) or args.filter_sigma < 0:
+    if args.filter_sigma is not None and (not math.isfinite(args.filter_sigma)
+                                          or args.filter_sigma < 0):
         raise UsageError(f'--filter-sigma {args.filter_sigma}: a sigma must be a finite number '
                          '>= 0 (0: no filter)')
-    if not 0.0 <= args.dropout <= 1.0:
+    if args.dropout is not None and not 0.0 <= args.dropout <= 1.0:
         raise UsageError(f'--dropout {args.dropout}: give a probability between 0 and 1')
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f'--duration {args.duration}: give a positive number of seconds')
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f'--seed {args.seed}: give a seed >= 0')
+
+
+def episode_from_args(args):
+    """Return the EpisodeSpec of the command line: ``--spec FILE`` under the flags given.
+
+    Without ``--spec`` the spec's defaults are under them. ``--noise S`` also sets the filter
+    to S (a calibrated sensor) unless ``--filter-sigma`` is given; without a spec file the
+    shield is the controller package's default (``shield`` in its declaration).
+    """
+    from dataclasses import replace
+
+    from swarm_sim.core.safety import SafetyParams
+    from swarm_sim.core.spec import EpisodeSpec, load_spec
+
+    _check_flags(args)
+    try:
+        base = EpisodeSpec() if args.spec is None else load_spec(args.spec)
+    except ValueError as error:
+        raise UsageError(f'--spec {error}') from None
+    changes = {key: getattr(args, flag) for flag, key in (
+        ('scenario', 'scenario'), ('drones', 'n_drones'), ('seed', 'seed'),
+        ('duration', 'duration_s'), ('clock', 'clock'), ('controller', 'controller'),
+        ('model', 'model'), ('transport', 'transport')) if getattr(args, flag) is not None}
+    noise, perception, safety = base.noise, base.perception, base.safety
+    if args.noise is not None:
+        noise = replace(noise, position_sigma=args.noise, velocity_sigma=args.noise,
+                        goal_sigma=args.noise, obstacle_sigma=args.noise)
+    if args.dropout is not None:
+        noise = replace(noise, dropout=args.dropout)
+    if args.filter_sigma is not None:
+        perception = replace(perception, filter_sigma=args.filter_sigma)
+    elif args.noise is not None:   # a calibrated sensor: the filter assumes the noise injected
+        perception = replace(perception, filter_sigma=args.noise)
+    if args.filter_motion is not None:
+        perception = replace(perception, filter_motion=args.filter_motion)
+    controller = changes.get('controller', base.controller)
+    if controller not in CONTROLLERS:   # a spec file may name any controller
+        raise UsageError(f"--spec {args.spec}: controller {controller!r} is not installed "
+                         f"(installed: {', '.join(sorted(CONTROLLERS))})")
+    if args.shield is not None:
+        safety = (safety or SafetyParams()) if args.shield else None
+    elif args.spec is None:
+        safety = SafetyParams() if CONTROLLERS[controller].shield else None
+    try:
+        return replace(base, noise=noise, perception=perception, safety=safety, **changes)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
+def _check_args(args):
+    """Check the command line and load what it names; return (path, scenario, policy).
+
+    Sets ``args.episode``, the run's EpisodeSpec with its model resolved.
+    """
+    from swarm_sim.core.spec import dump_spec
+
+    episode = resolve_model(episode_from_args(args))
+    args.episode = episode
     if args.respawn < 0:
         raise UsageError(f'--respawn {args.respawn}: give a count >= 0')
-    if args.prefix and (args.compose or args.transport == 'inproc'):
+    if args.prefix and (args.compose or episode.transport == 'inproc'):
         raise UsageError('--prefix applies to one process per node: drop --compose and '
                          '--transport inproc')
     try:
@@ -183,13 +254,9 @@ def _check_args(args):
     if args.startup_timeout is not None and not args.startup_timeout > 0:
         raise UsageError(f'--startup-timeout {args.startup_timeout}: give a positive number of '
                          'seconds')
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f'--duration {args.duration}: give a positive number of seconds')
-    if args.seed is not None and args.seed < 0:
-        raise UsageError(f'--seed {args.seed}: give a seed >= 0')
     for flag, given in (('--record', args.record), ('--markers', args.markers),
                         ('--foxglove', args.foxglove is not None)):
-        if given and args.transport == 'inproc':
+        if given and episode.transport == 'inproc':
             raise UsageError(f'{flag} needs --transport ros (there are no topics in-process)')
     if args.foxglove is not None and not 1 <= args.foxglove <= 65535:
         raise UsageError(f'--foxglove {args.foxglove}: give a TCP port between 1 and 65535')
@@ -202,22 +269,13 @@ def _check_args(args):
         except SchemaError as error:
             raise UsageError(f'--record: {error}') from None
     try:
-        path = scenario_path(args.scenario)
-        overrides = {}
-        if args.drones:
-            overrides['n_drones'] = args.drones
-        if args.clock:
-            overrides['clock'] = args.clock
-        if args.seed is not None:
-            overrides['seed'] = args.seed
-        if args.duration:
-            overrides['duration_s'] = args.duration
-        scenario = load_scenario(path, overrides)
+        path = scenario_path(episode.scenario)
+        scenario = load_scenario(path, episode.scenario_overrides())
     except (FileNotFoundError, ValueError) as error:
         raise UsageError(str(error)) from None
     cores = len(os.sched_getaffinity(0))
     processes = 3 * scenario.n_drones + 2
-    if args.transport == 'ros' and not args.compose and args.startup_timeout is None and \
+    if episode.transport == 'ros' and not args.compose and args.startup_timeout is None and \
             processes > PROCESSES_PER_CORE * cores:
         raise UsageError(
             f'{scenario.n_drones} drones as one process per node start {processes} processes '
@@ -226,22 +284,21 @@ def _check_args(args):
             '(benchmarks/startup.json); fly them with --compose (50 drones ready in 7 s), or '
             'give --startup-timeout S to try anyway')
     if args.params_file is not None:
-        if args.transport == 'inproc':
+        if episode.transport == 'inproc':
             raise UsageError('--params-file applies to the ROS graph: drop --transport inproc')
         try:
-            check_params_file(args.params_file, scenario, args.controller, args.markers)
+            check_params_file(args.params_file, scenario, episode.controller, args.markers)
         except ValueError as error:
             raise UsageError(f'--params-file: {error}') from None
-    kind = CONTROLLERS[args.controller]
-    model = args.model or (kind.noise_model if args.noise > 0 and kind.noise_model
-                           else kind.default_model)
+    model = episode.model
     try:
-        policy = policy_factory(args.controller)(model)
+        policy = policy_factory(episode.controller)(model)
     except Exception as error:  # noqa: BLE001 - each policy has its own error types
         raise UsageError(f'--model {model}: {error}') from None
     if not args.dry_run:
         try:
             prepare_output_dir(args.output)
+            (Path(args.output) / 'spec.yaml').write_text(dump_spec(episode), encoding='utf-8')
         except OSError as error:
             raise UsageError(str(error)) from None
     return path, scenario, model, policy
@@ -256,10 +313,8 @@ def startup_limit_s(args, scenario):
 
 def _plan(args, scenario_file, scenario, model):
     """Return the NodeSpecs of the graph this command line flies."""
-    return plan_graph(scenario_file, scenario, args.controller, model, _noise(args),
-                      scenario.seed, args.filter_sigma, args.shield, recording=args.record,
+    return plan_graph(scenario_file, scenario, args.episode, recording=args.record,
                       markers=args.markers, params_file=args.params_file,
-                      filter_motion=args.filter_motion,
                       startup_timeout_s=startup_limit_s(args, scenario) + 30.0)
 
 
@@ -267,11 +322,14 @@ def dry_run(args, scenario_file, scenario, model):
     """Print what the run would start, a line per node; raise UsageError if one is missing."""
     import shlex
 
-    shield = 'shielded' if args.shield else 'unshielded'
+    episode = args.episode
+    shield = 'shielded' if episode.shielded else 'unshielded'
     print(f'{scenario.name}: {scenario.n_drones} drones, {scenario.duration_s:g} s '
-          f'{scenario.clock}, {args.controller} ({model}, {shield}), noise {args.noise:g}, '
-          f'filter sigma {args.filter_sigma:g} ({args.filter_motion}); run folder {args.output}')
-    if args.transport == 'inproc':
+          f'{scenario.clock}, {episode.controller} ({model}, {shield}), noise '
+          f'{episode.noise.position_sigma:g}, filter sigma '
+          f'{episode.perception.filter_sigma:g} ({episode.perception.filter_motion}); run '
+          f'folder {args.output}')
+    if episode.transport == 'inproc':
         print('inproc: every drone in this process, no ROS graph')
         return
     specs = _plan(args, scenario_file, scenario, model)
@@ -286,13 +344,14 @@ def dry_run(args, scenario_file, scenario, model):
 
 
 def _summary_base(args, scenario, model, transport):
+    episode = args.episode
     return {
-        'n_drones': scenario.n_drones, 'controller': args.controller, 'model': model,
+        'n_drones': scenario.n_drones, 'controller': episode.controller, 'model': model,
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
-        'noise': asdict(_noise(args)), 'filter_sigma': args.filter_sigma,
-        'filter_motion': args.filter_motion,
-        'shield': bool(args.shield),
+        'noise': asdict(episode.noise), 'filter_sigma': episode.perception.filter_sigma,
+        'filter_motion': episode.perception.filter_motion,
+        'shield': episode.shielded,
         'scenario': scenario.name,
     }
 
@@ -309,18 +368,14 @@ def _flight_rate(supervisor, ended, pid_hz):
     return flown / max(ended - supervisor.flight_wall, 1e-9)
 
 
-def _noise(args):
-    return NoiseParams.uniform_sigma(args.noise, dropout=args.dropout)
-
-
 def run_inproc(args, scenario, model, policy, reward):
     """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
     from swarm_sim.core.episode import run_episode
-    from swarm_sim.core.safety import SafetyParams
 
-    result = run_episode(scenario, policy, _noise(args), reward=reward,
-                         filter_sigma=args.filter_sigma, filter_motion=args.filter_motion,
-                         safety=SafetyParams() if args.shield else None)
+    episode = args.episode
+    result = run_episode(scenario, policy, episode.noise, reward=reward,
+                         filter_sigma=episode.perception.filter_sigma,
+                         filter_motion=episode.perception.filter_motion, safety=episode.safety)
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
@@ -608,8 +663,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
             progress.log(f'live: open Foxglove and connect to {live.url}', always=True)
         progress.log(f'{len(specs)} nodes {"composed in one process" if args.compose else "in "}'
                      f'{"" if args.compose else f"{len(specs)} processes"}; '
-                     f'{scenario.n_drones} drones, {args.controller} ({model}), '
-                     f'{scenario.clock}, noise {args.noise:g}')
+                     f'{scenario.n_drones} drones, {args.episode.controller} ({model}), '
+                     f'{scenario.clock}, noise {args.episode.noise.position_sigma:g}')
         last_check = 0.0
         while failure is None and not supervisor.done:
             executor.spin_once(timeout_sec=0.05)
@@ -832,10 +887,6 @@ def main(argv=None):
 
 def _main(argv):
     args = build_parser().parse_args(argv)
-    if args.shield is None:   # the GNN flies shielded, as gnn_general_fast was benchmarked
-        args.shield = args.controller == 'gnn'
-    if args.filter_sigma is None:   # a calibrated sensor: the filter assumes the noise injected
-        args.filter_sigma = args.noise
     try:
         scenario_file, scenario, model, policy = _check_args(args)
         reward = RewardParams.from_yaml(reward_config_path())
@@ -849,7 +900,7 @@ def _main(argv):
             print(f'error: {error}', file=sys.stderr)
             return 2
         return 0
-    if args.transport == 'inproc':
+    if args.episode.transport == 'inproc':
         return report(args, scenario, model,
                       *run_inproc(args, scenario, model, policy, reward))
     del policy  # each controller node loads its own
@@ -862,8 +913,8 @@ def _main(argv):
 
 def report(args, scenario, model, summary, t, position, velocity, failure=None):
     """Write the run folder (and the video), print the outcome; return the exit status."""
-    title = (f'{scenario.name}: {scenario.n_drones} drones, {args.controller} ({model}), '
-             f'noise {args.noise:g}, {summary["transport"]}')
+    title = (f'{scenario.name}: {scenario.n_drones} drones, {args.episode.controller} '
+             f'({model}), noise {args.episode.noise.position_sigma:g}, {summary["transport"]}')
     world = world_arrays(scenario)
     files = write_run_folder(args.output, summary, t, position, velocity, world, title=title)
     if args.video:

@@ -19,6 +19,7 @@ from swarm_testing import spin_until
 
 from swarm_sim.core.resources import scenario_path
 from swarm_sim.core.scenario import load_scenario
+from swarm_sim.core.spec import EpisodeSpec
 from swarm_sim.ros.nodes.pid_node import PidNode
 from swarm_sim.ros.params import (
     check_overrides,
@@ -92,7 +93,8 @@ def test_a_files_values_reach_a_node_in_process_and_the_graphs_win_composed(tmp_
     finally:
         rclpy.try_shutdown(context=context)
     scenario = load_scenario(scenario_path('deployment'), {'n_drones': 1})
-    specs = [spec for spec in plan_graph('', scenario, 'boids', params_file=path)
+    specs = [spec for spec in plan_graph('', scenario, EpisodeSpec(controller='boids'),
+                                               params_file=path)
              if spec.label in ('/drone0/pid', '/drone0/noise_relay')]
     assert specs and all(spec.ros_args()[5:7] == ['--params-file', path] for spec in specs)
     context = Context()

@@ -33,6 +33,7 @@ from swarm_sim.core.guards import IdGuard, StampGate
 from swarm_sim.core.perception import MOTIONS
 from swarm_sim.core.pipeline import DronePipeline
 from swarm_sim.core.safety import SafetyParams
+from swarm_sim.core.spec import safety_from_parameters
 from swarm_sim.ros import qos
 from swarm_sim.ros.codec import read_swarm_state, read_world, stamp_to_ns
 from swarm_sim.ros.health import admit_odometry, Health
@@ -103,11 +104,7 @@ class ControllerNode(Node):
         self.lockstep = cfg['clock'] == 'lockstep'
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.policy = self.make_policy(cfg)
-        self.safety = SafetyParams(cfg['safety_distance'], cfg['safety_sigmas'],
-                                   cfg['safety_gain'], cfg['safety_obstacle_distance'],
-                                   cfg['safety_handover_radius'], cfg['safety_handover_sigmas'],
-                                   epsilon=cfg['safety_epsilon'],
-                                   horizon_s=1.0 / cfg['ctrl_hz'])
+        self.safety = safety_from_parameters(cfg, horizon_s=1.0 / cfg['ctrl_hz'])
         self.pipeline = DronePipeline(self.drone_id, self.policy, cfg['filter_sigma'],
                                       self.safety, cfg['max_speed'],
                                       filter_motion=cfg['filter_motion'])

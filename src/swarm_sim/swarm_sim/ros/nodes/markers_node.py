@@ -22,6 +22,7 @@ from swarm_sim.core.arrays import MessageError
 from swarm_sim.core.perception import MOTIONS, ObservationFilter
 from swarm_sim.core.safety import SafetyParams
 from swarm_sim.core.scene import Perceived, SceneBuilder, shield_margins
+from swarm_sim.core.spec import safety_from_parameters
 from swarm_sim.ros import qos
 from swarm_sim.ros.codec import (
     fill_marker_array,
@@ -78,12 +79,7 @@ class MarkersNode(Node):
         check_rates(cfg['pid_hz'], cfg['ctrl_hz'])
         self.cfg = cfg
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
-        self.safety = SafetyParams(cfg['safety_distance'], cfg['safety_sigmas'],
-                                   epsilon=cfg['safety_epsilon'],
-                                   horizon_s=1.0 / cfg['ctrl_hz'],
-                                   obstacle_distance=cfg['safety_obstacle_distance'],
-                                   handover_radius=cfg['safety_handover_radius'],
-                                   handover_sigmas=cfg['safety_handover_sigmas'])
+        self.safety = safety_from_parameters(cfg, horizon_s=1.0 / cfg['ctrl_hz'])
         self.filter = ObservationFilter(cfg['filter_sigma'], motion=cfg['filter_motion'])
         self.scene = None            # SceneBuilder, once the world is known
         self.published = 0
