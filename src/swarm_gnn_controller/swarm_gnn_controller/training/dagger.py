@@ -112,6 +112,23 @@ class DaggerConfig:
             raise ValueError('give --model (the learner to start from) and --out')
         return cfg
 
+    def episode_spec(self, sigma):
+        """Return the EpisodeSpec of a training flight at noise ``sigma`` (swarm_sim.core.spec).
+
+        The learner (``gnn``; its checkpoint changes every round, so the spec names no model)
+        flies with the relays' sigma, filtered at it (``filter``) with ``filter_motion``,
+        shielded (``shield``) with ``safety`` over the shield's defaults.
+        """
+        from swarm_sim.core.noise import NoiseParams
+        from swarm_sim.core.safety import SafetyParams
+        from swarm_sim.core.spec import EpisodeSpec, PerceptionParams
+
+        return EpisodeSpec(
+            controller='gnn', duration_s=self.duration_s or None,
+            noise=NoiseParams.uniform_sigma(sigma),
+            perception=PerceptionParams(sigma if self.filter else 0.0, self.filter_motion),
+            safety=SafetyParams(**self.safety) if self.shield else None, transport='inproc')
+
 
 # ----------------------------------------------------------------------------- labelling
 
@@ -219,8 +236,7 @@ def fly_and_label(task):
     torch.set_num_threads(1)
     from boids_expert.policy import make_policy
     from swarm_gnn_controller.policy import GnnPolicy
-    from swarm_sim.core.episode import run_episode
-    from swarm_sim.core.noise import NoiseParams
+    from swarm_sim.core.episode import fly
     from swarm_sim.core.procedural import generate_scenario
     from swarm_sim.core.safety import SafetyParams
 
@@ -234,10 +250,7 @@ def fly_and_label(task):
         scenario = scenario.replace(duration_s=cfg.duration_s)
     policy = LabellingPolicy(cache['learner'], expert_at(cache['expert'], sigma, cfg),
                              SafetyParams() if cfg.label_shield else None)
-    result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma),
-                         filter_sigma=sigma if cfg.filter else 0.0,
-                         filter_motion=cfg.filter_motion,
-                         safety=SafetyParams(**cfg.safety) if cfg.shield else None)
+    result = fly(scenario, policy, cfg.episode_spec(sigma))
     m = result.metrics
     stats = {'seed': seed, 'sigma': sigma, 'n_drones': scenario.n_drones,
              'n_obstacles': len(scenario.obstacles), 'collisions': m['collisions'],

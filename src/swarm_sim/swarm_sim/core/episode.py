@@ -45,6 +45,20 @@ class EpisodeResult:
     wall_time_s: float = 0.0
 
 
+def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
+    """Fly one episode of ``scenario`` as ``spec`` (an EpisodeSpec) describes it; EpisodeResult.
+
+    ``scenario`` is the loaded scenario, with the spec's overrides
+    (``spec.scenario_overrides()``) or procedural; the spec gives every relay's noise and every
+    controller's filter and shield. The in-process flight of ``swarm_up --transport inproc``,
+    the experiments and DAgger: :func:`run_episode` with the spec's settings.
+    """
+    return run_episode(scenario, policy, spec.noise, reward=reward, loop=loop,
+                       dead_controllers=dead_controllers,
+                       filter_sigma=spec.perception.filter_sigma, safety=spec.safety,
+                       filter_motion=spec.perception.filter_motion)
+
+
 def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                 dead_controllers=(), filter_sigma=0.0, safety=None, filter_motion='cv'):
     """Fly one episode of ``scenario`` with ``policy`` on every drone; return EpisodeResult.

@@ -26,6 +26,7 @@ controller and sigma (or N), or the generalization shares above, and the figures
 import argparse
 from collections import Counter
 import csv
+from dataclasses import replace
 import hashlib
 import json
 import math
@@ -228,21 +229,35 @@ def _init_worker(scenario_file=None):
     _WORKER['policies'] = {}
 
 
-def _fly_inproc(controller, model, sigma, scenario):
-    """Fly one episode of ``scenario`` in this process; return (summary, position)."""
-    from swarm_sim.core.episode import run_episode
+def trial_spec(controller, model, sigma, seed=None, n_drones=None, duration=None,
+               transport='inproc'):
+    """Return the EpisodeSpec of one trial: ``controller`` with its suffixes and ``model``.
+
+    The relays' ``sigma`` is on positions, velocities, goal and obstacles; ``+kf`` or ``+imm``
+    filters assuming it, ``+shield`` shields with the shield's defaults.
+    """
     from swarm_sim.core.noise import NoiseParams
     from swarm_sim.core.safety import SafetyParams
-    from swarm_sim.tools.plugins import policy_factory
+    from swarm_sim.core.spec import EpisodeSpec, PerceptionParams
 
     kind, filtered, shielded = split_suffixes(controller)
-    key = (kind, model)
+    return EpisodeSpec(
+        controller=kind, model=model, seed=seed, n_drones=n_drones or 0, duration_s=duration,
+        noise=NoiseParams.uniform_sigma(sigma),
+        perception=PerceptionParams(sigma if filtered else 0.0, filtered or 'cv'),
+        safety=SafetyParams() if shielded else None, transport=transport)
+
+
+def _fly_inproc(controller, model, sigma, scenario):
+    """Fly one episode of ``scenario`` in this process; return (summary, position)."""
+    from swarm_sim.core.episode import fly
+    from swarm_sim.tools.plugins import policy_factory
+
+    spec = trial_spec(controller, model, sigma)
+    key = (spec.controller, model)
     if key not in _WORKER['policies']:
-        _WORKER['policies'][key] = policy_factory(kind)(model)
-    result = run_episode(scenario, _WORKER['policies'][key], NoiseParams.uniform_sigma(sigma),
-                         filter_sigma=sigma if filtered else 0.0,
-                         filter_motion=filtered or 'cv',
-                         safety=SafetyParams() if shielded else None)
+        _WORKER['policies'][key] = policy_factory(spec.controller)(model)
+    result = fly(scenario, _WORKER['policies'][key], spec)
     return {**result.metrics, 'wall_time_s': result.wall_time_s}, result.position
 
 
@@ -284,20 +299,14 @@ def _run_procedural_inproc(task):
 def _swarm_up(task, run_dir, scenario_file, controller, model, sigma, seed, n_drones=None,
               duration=None):
     """Fly one episode with ``swarm_up --compose`` into ``run_dir``; return (summary, position)."""
-    kind, filtered, shielded = split_suffixes(controller)
+    from swarm_sim.core.spec import dump_spec
+
+    spec = replace(trial_spec(controller, model, sigma, seed, n_drones, duration, 'ros'),
+                   scenario=str(scenario_file))
+    spec_file = Path(run_dir) / 'trial_spec.yaml'   # run_dir: the trial's temporary folder
+    spec_file.write_text(dump_spec(spec), encoding='utf-8')
     command = [sys.executable, '-m', 'swarm_sim.tools.swarm_up', '--quiet', '--compose',
-               '--scenario', str(scenario_file)]
-    if n_drones is not None:
-        command += ['--drones', str(n_drones)]
-    command += ['--controller', kind, '--model', model, '--noise', repr(sigma), '--seed',
-                str(seed), '--output', str(run_dir)]
-    # The suffixes decide, not swarm_up's defaults (which filter at --noise and shield the GNN).
-    command += ['--filter-sigma', repr(sigma) if filtered else '0']
-    if filtered:
-        command += ['--filter-motion', filtered]
-    command += ['--shield' if shielded else '--no-shield']
-    if duration:
-        command += ['--duration', repr(duration)]
+               '--spec', str(spec_file), '--output', str(run_dir)]
     result = subprocess.run(command, capture_output=True, text=True, timeout=1800)
     if result.returncode != 0:
         raise RuntimeError(f'swarm_up failed for {task}: {result.stderr.strip()[-500:]}')

@@ -41,7 +41,7 @@ from swarm_sim.tools.bringup import (
     resolve_model,
 )
 from swarm_sim.tools.plugins import policy_factory
-from swarm_sim.tools.run_output import prepare_output_dir, write_run_folder
+from swarm_sim.tools.run_output import _atomic_write, prepare_output_dir, write_run_folder
 
 
 #: After the simulator's death, the other nodes are stopped once each reported the silence on
@@ -298,7 +298,8 @@ def _check_args(args):
     if not args.dry_run:
         try:
             prepare_output_dir(args.output)
-            (Path(args.output) / 'spec.yaml').write_text(dump_spec(episode), encoding='utf-8')
+            _atomic_write(Path(args.output) / 'spec.yaml',
+                          lambda tmp: Path(tmp).write_text(dump_spec(episode), encoding='utf-8'))
         except OSError as error:
             raise UsageError(str(error)) from None
     return path, scenario, model, policy
@@ -370,12 +371,9 @@ def _flight_rate(supervisor, ended, pid_hz):
 
 def run_inproc(args, scenario, model, policy, reward):
     """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
-    from swarm_sim.core.episode import run_episode
+    from swarm_sim.core.episode import fly
 
-    episode = args.episode
-    result = run_episode(scenario, policy, episode.noise, reward=reward,
-                         filter_sigma=episode.perception.filter_sigma,
-                         filter_motion=episode.perception.filter_motion, safety=episode.safety)
+    result = fly(scenario, policy, args.episode, reward=reward)
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
