@@ -425,7 +425,7 @@ def dagger(cfg: DaggerConfig) -> dict:
     from tqdm import tqdm
 
     if cfg.ray:
-        from swarm_sim.tools.cluster import RayPool
+        from swarm_sim.runs.cluster import RayPool
         pool = RayPool(cfg.ray)
     else:
         pool = (multiprocessing.get_context('spawn').Pool(cfg.workers) if cfg.workers > 1
@@ -551,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of ``ros2 run swarm_gnn_controller dagger``."""
-    from swarm_sim.tools.cluster import ClusterError
+    from swarm_sim.runs.cluster import ClusterError
 
     args = vars(build_parser().parse_args(argv))
     yaml_path = args.pop('config')

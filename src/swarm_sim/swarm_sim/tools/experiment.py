@@ -39,6 +39,8 @@ import tempfile
 
 import numpy as np
 
+from swarm_sim.runs.stats import mean_ci, share
+
 
 FIELDS = ('controller', 'model', 'sigma', 'n_drones', 'trial', 'seed', 'episode_reward',
           'collisions', 'collided', 'first_collision_time_s', 'drones_at_goal',
@@ -49,10 +51,6 @@ FIELDS = ('controller', 'model', 'sigma', 'n_drones', 'trial', 'seed', 'episode_
 #: by less than 3 cm.
 CONTACT_M = 0.12
 NEAR_MISS_M = 0.15
-# Two-sided 95 % Student t quantiles by degrees of freedom (1..30); beyond, the normal 1.96.
-_T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-        2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-        2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
 
 
 #: The GNN that ``generalization`` flies by default (shielded, as swarm_up flies it, and bare),
@@ -68,7 +66,6 @@ GENERALIZATION_FIELDS = (
     'all_at_goal', 'time_to_goal_s', 'mean_time_to_goal_s', 'episode_reward',
     'min_pair_distance_m', 'min_obstacle_clearance_m', 'wall_time_s')
 DRONE_BUCKETS = ((3, 5), (6, 8), (9, 12))   # drone counts of the generalization breakdown
-_Z95 = 1.959963984540054   # two-sided 95 % normal quantile
 
 
 FILTERED = '+kf'       # suffix: the observations go through the Kalman filter
@@ -136,35 +133,6 @@ def suffixes(filtered, shielded):
     motion = 'cv' if filtered is True else filtered
     text = next((s for s, m in _FILTER_SUFFIXES.items() if m == motion), '') if motion else ''
     return text + (SHIELDED if shielded else '')
-
-
-def mean_ci(values):
-    """Return (mean, half-width of the 95 % confidence interval) of ``values``."""
-    values = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
-    if len(values) == 0:
-        return None, None
-    if len(values) == 1:
-        return float(values[0]), 0.0
-    df = len(values) - 1
-    t = _T95[df - 1] if df <= len(_T95) else 1.96
-    return float(values.mean()), float(t * values.std(ddof=1) / math.sqrt(len(values)))
-
-
-def wilson_interval(successes, n, z=_Z95):
-    """Return the 95 % Wilson score interval (low, high) of ``successes`` of ``n`` trials.
-
-    ``(None, None)`` when ``n`` is 0. 0 of 10 -> (0, 0.278); 10 of 10 -> (0.722, 1).
-    """
-    if n < 1:
-        return None, None
-    p = successes / n
-    z2 = z * z
-    denominator = 1.0 + z2 / n
-    centre = (p + z2 / (2 * n)) / denominator
-    half = z * math.sqrt(p * (1.0 - p) / n + z2 / (4 * n * n)) / denominator
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return low, high
 
 
 def trial_row(controller, model, sigma, n_drones, trial, seed, summary, final_position,
@@ -417,7 +385,7 @@ def _run_tasks(tasks, args, out_dir, *, fields, key, task_key, worker, worker_ar
             for task in todo:
                 record(*run_ros(task))
         elif args.ray and todo:
-            from swarm_sim.tools.cluster import RayPool
+            from swarm_sim.runs.cluster import RayPool
 
             with RayPool(args.ray, _init_worker, (worker_arg,)) as pool:
                 for row, position in pool.imap(worker, todo):   # in the order of the tasks
@@ -539,14 +507,6 @@ def _experiment_identity(out_dir, identity):
 
 def _number(value):
     return None if value in ('', 'None', None) else float(value)
-
-
-def share(flags):
-    """Return the share of true ``flags`` (0/1) with its 95 % Wilson interval."""
-    flags = [int(f) for f in flags]
-    k, n = sum(flags), len(flags)
-    return {'share': k / n if n else None, 'successes': k, 'n': n,
-            'wilson95': list(wilson_interval(k, n))}
 
 
 def closest_approach(rows):
@@ -915,7 +875,7 @@ def _usage_error(error):
 
 def main(argv=None):
     """Entry point; returns the exit status."""
-    from swarm_sim.tools.cluster import ClusterError
+    from swarm_sim.runs.cluster import ClusterError
 
     args = build_parser().parse_args(argv)
     try:

@@ -14,6 +14,7 @@ from swarm_sim.core.procedural import (
     seed_range,
     SEED_RANGES,
 )
+from swarm_sim.runs import stats
 from swarm_sim.tools import experiment
 
 
@@ -73,13 +74,13 @@ def test_seed_ranges_are_apart_and_named_back():
 
 
 def test_wilson_interval_known_values():
-    low, high = experiment.wilson_interval(0, 10)
+    low, high = stats.wilson_interval(0, 10)
     assert low == 0.0 and high == pytest.approx(0.2775, abs=1e-4)
-    low, high = experiment.wilson_interval(10, 10)
+    low, high = stats.wilson_interval(10, 10)
     assert low == pytest.approx(0.7225, abs=1e-4) and high == 1.0
-    low, high = experiment.wilson_interval(5, 10)
+    low, high = stats.wilson_interval(5, 10)
     assert (low, high) == pytest.approx((0.2366, 0.7634), abs=1e-4)
-    assert experiment.wilson_interval(0, 0) == (None, None)
+    assert stats.wilson_interval(0, 0) == (None, None)
 
 
 def test_time_to_goal_is_the_last_arrival_and_only_when_all_arrived():

@@ -20,8 +20,8 @@ import time
 import pytest
 import torch
 
+from swarm_sim.runs.cluster import ClusterError, RayPool
 from swarm_sim.tools import experiment
-from swarm_sim.tools.cluster import ClusterError, RayPool
 
 
 SWEEP = ['noise-sweep', '--controllers', 'boids', 'gnn_noise', '--sigmas', '0', '0.5',
