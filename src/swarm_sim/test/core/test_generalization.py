@@ -178,11 +178,11 @@ def test_summary_breakdowns_table_and_figure(tmp_path, capsys):
     closest = stats[0]['closest_approach']   # both under 0.15 m; the contact one is the min
     assert closest['min_m'] == 0.05 and closest['under_near_miss']['successes'] == 2
     assert math.isfinite(stats[0]['time_to_goal_s']['mean'])
-    experiment._print_table(stats)
+    experiment.rows._print_table(stats)
     line = capsys.readouterr().out.splitlines()[1]
     assert line.split()[:4] == ['boids', '2', '50.0', '%']
     assert '0.050 m' in line and line.endswith('100.0 %')   # the closest, and both < 0.15 m
-    experiment.plot_generalization(tmp_path / 'g.png', stats, 'title', rows)
+    experiment.plots.plot_generalization(tmp_path / 'g.png', stats, 'title', rows)
     assert (tmp_path / 'g.png').stat().st_size > 10_000
 
 
@@ -201,9 +201,10 @@ def test_closest_approach_reports_the_tail_and_the_near_misses():
 def test_an_older_trials_file_gets_the_new_columns_and_keeps_its_rows(tmp_path):
     path = tmp_path / 'trials.csv'
     path.write_text('controller,seed\nboids,3\n')
-    rows = experiment._read_done(path)
-    experiment._upgrade_columns(path, rows, ('controller', 'seed', 'min_pair_distance_m'))
+    runner = experiment.runner
+    rows = runner._read_done(path)
+    runner._upgrade_columns(path, rows, ('controller', 'seed', 'min_pair_distance_m'))
     assert path.read_text().splitlines() == ['controller,seed,min_pair_distance_m', 'boids,3,']
     path.write_text('controller,colour\nboids,red\n')
     with pytest.raises(ValueError, match='colour'):
-        experiment._upgrade_columns(path, experiment._read_done(path), ('controller',))
+        runner._upgrade_columns(path, runner._read_done(path), ('controller',))

@@ -85,7 +85,7 @@ def _rows(folder):
 
 
 def _key(row):
-    return experiment._key(row)
+    return experiment.runner._key(row)
 
 
 def test_a_sweep_on_ray_writes_the_rows_of_the_process_pool_and_resumes_without_it(
