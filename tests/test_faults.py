@@ -69,7 +69,7 @@ def test_killed_simulator_is_noticed_by_every_node_and_the_run_folder_kept(tmp_p
     notice = flight.extra['notice_s']
     # Every node (metrics, and every relay, controller and PID) said the simulator is gone,
     # after it went (each watches for silence on its own input: 0.75-1 s of wall time; the
-    # bring-up lets them notice before it stops them, see swarm_up.SIM_DEATH_GRACE_S).
+    # bring-up lets them notice before it stops them, see swarm_up_ros.SIM_DEATH_GRACE_S).
     assert set(notice) == others, sorted(others - set(notice))
     assert all(seconds > 0 for seconds in notice.values()), notice
 

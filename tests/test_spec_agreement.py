@@ -12,7 +12,7 @@ from swarm_sim.core.noise import NoiseParams
 from swarm_sim.core.safety import SafetyParams
 from swarm_sim.core.spec import EpisodeSpec, PerceptionParams
 from swarm_sim.tools.experiment import controller_spec, trial_spec
-from swarm_sim.tools.swarm_up import build_parser, episode_from_args
+from swarm_sim.tools.swarm_up_cli import build_parser, episode_from_args
 
 
 EXPECTED = EpisodeSpec(controller='gnn', model='gnn_robust', seed=5,
