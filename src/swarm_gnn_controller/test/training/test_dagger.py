@@ -16,7 +16,7 @@ from boids_expert.generate import (
 from boids_expert.policy import make_policy
 from swarm_gnn_controller.checkpoint import load_checkpoint
 from swarm_gnn_controller.policy import GnnPolicy
-from swarm_gnn_controller.training import dagger, train
+from swarm_gnn_controller.training import dagger, labelling, train
 
 
 @pytest.fixture(scope='module')
@@ -37,7 +37,7 @@ def tiny_problem(tmp_path_factory):
 
 def test_labelling_policy_flies_the_learner_and_keeps_the_experts_command():
     learner, expert = make_policy('default'), make_policy('scaled')
-    policy = dagger.LabellingPolicy(learner, expert)
+    policy = labelling.LabellingPolicy(learner, expert)
     own = np.array([[0.0, 0.0, 0.2, 0.0]])
     others = np.array([[[0.6, 0.1, 0.0, 0.0], [9.0, 9.0, 0.0, 0.0]]])
     mask = np.array([[True, False]])
@@ -62,7 +62,7 @@ def test_under_noise_the_learner_flies_its_noisy_view_and_is_labelled_from_the_t
     from swarm_sim.core.world import world_arrays
 
     learner, expert = make_policy('default'), make_policy('general_fast')
-    policy = dagger.LabellingPolicy(learner, expert)
+    policy = labelling.LabellingPolicy(learner, expert)
     scenario = generate_scenario(2_000_000).replace(duration_s=3.0)
     sigma = 0.8
     result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma), filter_sigma=sigma,
@@ -123,9 +123,9 @@ def test_a_dagger_round_lowers_the_closed_loop_error(tiny_problem, tmp_path):
     def error(path):
         samples = []
         for seed in seeds:
-            samples += dagger.fly_and_label(
+            samples += labelling.fly_and_label(
                 (str(path), dagger.DaggerConfig(expert='scaled', duration_s=3.0), seed, 0.0))[0]
-        return dagger.closed_loop_error(samples)
+        return labelling.closed_loop_error(samples)
 
     before, after = error(learner), error(out)
     assert before == pytest.approx(first['closed_loop_error'], rel=1e-6)
@@ -161,8 +161,8 @@ def test_shielded_labels_keep_the_shields_margin():
     others = np.array([[[0.3, 0.0, 0.0, 0.0]]])
     args = (own, others, np.ones((1, 1), bool), np.array([[5.0, 0.0]]), np.zeros((1, 0, 2)),
             np.zeros((1, 0)))
-    bare = dagger.LabellingPolicy(expert, expert)
-    shielded = dagger.LabellingPolicy(expert, expert, label_safety=SafetyParams())
+    bare = labelling.LabellingPolicy(expert, expert)
+    shielded = labelling.LabellingPolicy(expert, expert, label_safety=SafetyParams())
     bare.command(*args)
     shielded.command(*args)
     label_bare, label_shielded = bare.samples[0][5], shielded.samples[0][5]

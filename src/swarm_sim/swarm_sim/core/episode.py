@@ -72,7 +72,7 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     shields every command (the controller node's ``safety_*`` parameters; default off).
 
     A ``policy`` with a ``see_truth`` method (a labelling policy for privileged imitation,
-    :class:`swarm_gnn_controller.training.dagger.LabellingPolicy`) is handed, just before each
+    :class:`swarm_gnn_controller.training.labelling.LabellingPolicy`) is handed, just before each
     ``command``, the same drone's inputs built from the true state instead of its noisy,
     filtered view (same keyword arguments as ``command``). The flight does not depend on it.
     """
