@@ -33,6 +33,7 @@ def test_unknown_preset_is_a_config_error(ros_context):
 def test_with_safety_distance_the_command_is_shielded_from_a_close_neighbour(ros_context,
                                                                              executor):
     from swarm_sim.core.safety import SafetyParams, shield
+    from swarm_sim.core.view import DroneView
 
     node = BoidsControllerNode(context=ros_context, namespace='/drone1', parameter_overrides=[
         Parameter('safety_distance', value=0.45)])
@@ -40,10 +41,9 @@ def test_with_safety_distance_the_command_is_shielded_from_a_close_neighbour(ros
                                         2_000_000_000)
     policy = make_policy('default').command(**inputs)[0]
     world = inputs['obstacles'][0], inputs['obstacle_radii'][0]
-    expected = shield(policy, 1, inputs['own'][0], np.arange(3), POS,
-                      np.c_[world[0], np.zeros(len(world[1]))], world[1],
-                      (np.zeros(3), np.zeros(len(world[1]))), SafetyParams(distance=0.45),
-                      others_velocity=VEL)
+    view = DroneView.exact(inputs['own'][0], np.arange(3), POS,
+                           np.c_[world[0], np.zeros(len(world[1]))], world[1], velocity=VEL)
+    expected = shield(policy, 1, view, SafetyParams(distance=0.45))
     got = np.array([cmd.twist.linear.x, cmd.twist.linear.y])
     np.testing.assert_allclose(got, expected, rtol=1e-12)
     assert np.linalg.norm(got - policy) > 0.05   # the neighbours 0.5 m away held it back

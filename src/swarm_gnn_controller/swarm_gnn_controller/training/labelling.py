@@ -36,6 +36,7 @@ class LabellingPolicy:
 
     def _shielded(self, label, own, others, others_mask, obstacles, obstacle_radii):
         from swarm_sim.core.safety import shield
+        from swarm_sim.core.view import DroneView
 
         out = np.array(label, dtype=float)
         for b in range(len(own)):
@@ -46,9 +47,9 @@ class LabellingPolicy:
             velocity[0, :2], velocity[1:, :2] = own[b][2:4], seen[:, 2:4]
             centres = np.zeros((len(obstacles[b]), 3))
             centres[:, :2] = obstacles[b]
-            std = (np.zeros(len(position)), np.zeros(len(centres)))
-            out[b] = shield(out[b], 0, own[b], np.arange(len(position)), position, centres,
-                            obstacle_radii[b], std, self.label_safety, others_velocity=velocity)
+            view = DroneView.exact(own[b], np.arange(len(position)), position, centres,
+                                   obstacle_radii[b], velocity=velocity)
+            out[b] = shield(out[b], 0, view, self.label_safety)
         return out
 
     def _label(self, own, others, others_mask, goal, obstacles, obstacle_radii):

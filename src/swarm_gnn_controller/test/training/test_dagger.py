@@ -154,6 +154,7 @@ def test_bad_configs_are_refused_with_one_line(capsys):
 
 def test_shielded_labels_keep_the_shields_margin():
     from swarm_sim.core.safety import SafetyParams, shield
+    from swarm_sim.core.view import DroneView
 
     expert = make_policy('scaled')
     # A drone flying at a neighbour 0.3 m ahead (inside the shield's 0.25 m margin + room).
@@ -166,8 +167,8 @@ def test_shielded_labels_keep_the_shields_margin():
     bare.command(*args)
     shielded.command(*args)
     label_bare, label_shielded = bare.samples[0][5], shielded.samples[0][5]
-    expected = shield(label_bare, 0, own[0], np.arange(2),
-                      np.array([[0.0, 0.0, 0.5], [0.3, 0.0, 0.5]]), np.zeros((0, 3)),
-                      np.zeros(0), (np.zeros(2), np.zeros(0)), SafetyParams())
+    view = DroneView.exact(own[0], np.arange(2), np.array([[0.0, 0.0, 0.5], [0.3, 0.0, 0.5]]),
+                           np.zeros((0, 3)), np.zeros(0))
+    expected = shield(label_bare, 0, view, SafetyParams())
     np.testing.assert_allclose(label_shielded, expected, rtol=1e-6)
     assert label_shielded[0] < label_bare[0]   # less closing speed towards the neighbour

@@ -20,7 +20,6 @@ world:
 caller that evaluates the policy for many drones in one batch (the RL environment).
 """
 
-from dataclasses import dataclass
 import inspect
 
 import numpy as np
@@ -28,6 +27,7 @@ import numpy as np
 from swarm_sim.core.guards import clip_speed
 from swarm_sim.core.perception import ObservationFilter
 from swarm_sim.core.safety import SafetyParams, shield
+from swarm_sim.core.view import DroneView
 
 
 def policy_inputs(drone_id, own, ids, position, velocity, goal, obstacle_centres,
@@ -68,21 +68,6 @@ def takes_uncertainty(policy):
         return 'others_std' in inspect.signature(policy.command).parameters
     except (TypeError, ValueError):
         return False
-
-
-@dataclass(frozen=True)
-class _View:
-    """What the last :meth:`DronePipeline.perceive` saw, for the shield."""
-
-    own: np.ndarray
-    ids: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    goal: np.ndarray
-    obstacle_centres: np.ndarray
-    obstacle_radii: np.ndarray
-    position_std: tuple
-    velocity_std: np.ndarray
 
 
 class DronePipeline:
@@ -129,20 +114,26 @@ class DronePipeline:
         ``obstacle_radii`` (M,) the observed world.
         """
         seen = self.filter(t_s, ids, position, velocity, goal, obstacle_centres)
-        position_std, velocity_std = self.filter.position_std(), self.filter.velocity_std()
-        self._view = _View(own, ids, *seen, obstacle_radii, position_std, velocity_std)
-        std = (position_std[0], velocity_std) if self.uncertain else ()
+        (position_std, obstacle_std), velocity_std = (self.filter.position_std(),
+                                                      self.filter.velocity_std())
+        self._view = DroneView(
+            np.asarray(own, dtype=float), np.asarray(ids), seen[0], seen[3],
+            np.asarray(obstacle_radii, dtype=float), velocity=seen[1], goal=seen[2],
+            position_std=position_std, velocity_std=velocity_std, obstacle_std=obstacle_std)
+        std = (position_std, velocity_std) if self.uncertain else ()
         return policy_inputs(self.drone_id, own, ids, *seen, obstacle_radii, *std)
+
+    @property
+    def view(self):
+        """The :class:`~swarm_sim.core.view.DroneView` of the last :meth:`perceive` (or None)."""
+        return self._view
 
     def guard(self, velocity):
         """Return the command (2,) [m/s]: ``velocity`` shielded against the last view, clipped."""
         view = self._view
         if view is None:
             raise RuntimeError('DronePipeline.guard before perceive: nothing was observed')
-        velocity = shield(velocity, self.drone_id, view.own, view.ids, view.position,
-                          view.obstacle_centres, view.obstacle_radii, view.position_std,
-                          self.safety, others_velocity=view.velocity,
-                          velocity_std=view.velocity_std, goal=view.goal)
+        velocity = shield(velocity, self.drone_id, view, self.safety)
         return clip_speed(velocity, self.max_speed)
 
     def truth_inputs(self, own, ids, position, velocity, goal, obstacle_centres,

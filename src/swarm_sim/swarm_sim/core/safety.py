@@ -184,42 +184,37 @@ def chance_margins(epsilon, contact_distance):
     return margins
 
 
-def shield(velocity, drone_id, own, ids, position, obstacle_centres, obstacle_radii,
-           position_std, params, others_velocity=None, velocity_std=None, goal=None):
+def shield(velocity, drone_id, view, params):
     """Return the horizontal command (2,) [m/s] that keeps ``params``' margins.
 
-    ``velocity`` (2,) the policy's command; ``own`` (4,) the drone's x, y, vx, vy (perfect);
-    ``ids`` (N,) and ``position`` (N, 3) the perceived swarm (the drone's own row is skipped);
-    ``obstacle_centres`` (M, 3), ``obstacle_radii`` (M,); ``position_std`` the
-    ``(others (N,), obstacles (M,))`` uncertainty of those positions
-    (:meth:`swarm_sim.core.perception.ObservationFilter.position_std`); ``others_velocity`` (N, 3)
-    the perceived velocities (None: every neighbour treated as standing still) and
-    ``velocity_std`` (N,) their uncertainty
-    (:meth:`swarm_sim.core.perception.ObservationFilter.velocity_std`; None: zero); ``goal`` the
-    (estimated) goal, for the hand-over near it (None: no hand-over).
+    ``velocity`` (2,) the policy's command; ``view`` the drone's
+    :class:`~swarm_sim.core.view.DroneView` (its own row, ``drone_id``, is skipped): the
+    perceived positions and velocities (None: every neighbour treated as standing still), the
+    obstacles, the goal (for the hand-over near it; None: no hand-over) and the stds of the
+    filter's estimates (:meth:`~swarm_sim.core.perception.ObservationFilter.position_std`,
+    :meth:`~swarm_sim.core.perception.ObservationFilter.velocity_std`).
     """
     v = np.array(velocity, dtype=float)[:2]
     if not params.enabled:
         return v
-    here = np.asarray(own, dtype=float)[:2]
-    others_std, obstacle_std = position_std
-    others = np.asarray(ids) != drone_id
-    offsets = [np.asarray(position, dtype=float)[others, :2] - here,
-               np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[:, :2] - here]
+    here = np.asarray(view.own, dtype=float)[:2]
+    position_std, velocity_std, obstacle_std = view.stds()
+    others = np.asarray(view.ids) != drone_id
+    offsets = [np.asarray(view.position, dtype=float)[others, :2] - here,
+               np.asarray(view.obstacle_centres, dtype=float).reshape(-1, 3)[:, :2] - here]
     to_drones, to_obstacles = (np.linalg.norm(o, axis=1) for o in offsets)
-    goal_distance = (None if goal is None else
-                     float(np.linalg.norm(np.asarray(goal, dtype=float)[:2] - here)))
-    others_vstd = None if velocity_std is None else np.asarray(velocity_std, dtype=float)[others]
-    margin_drones = params.drone_margins(np.asarray(others_std)[others], others_vstd,
-                                         goal_distance)
-    margin_obstacles = (np.asarray(obstacle_radii, dtype=float) + params.obstacle_distance
-                        + params.sigmas * np.asarray(obstacle_std))
+    goal_distance = (None if view.goal is None else
+                     float(np.linalg.norm(np.asarray(view.goal, dtype=float)[:2] - here)))
+    others_vstd = velocity_std[others]
+    margin_drones = params.drone_margins(position_std[others], others_vstd, goal_distance)
+    margin_obstacles = (np.asarray(view.obstacle_radii, dtype=float) + params.obstacle_distance
+                        + params.sigmas * obstacle_std)
     away = np.zeros(len(to_drones))
-    if others_velocity is not None and len(away):
+    if view.velocity is not None and len(away):
         toward = offsets[0] / np.maximum(to_drones, 1e-9)[:, None]
-        moving = np.einsum('ij,ij->i', np.asarray(others_velocity, dtype=float)[others, :2],
+        moving = np.einsum('ij,ij->i', np.asarray(view.velocity, dtype=float)[others, :2],
                            toward)
-        if others_vstd is not None and params.epsilon == 0.0:   # the sigma rule's credit
+        if params.epsilon == 0.0:   # the sigma rule's credit
             moving = moving - params.sigmas_at(goal_distance) * others_vstd
         away = np.maximum(0.0, moving)
     bound = np.concatenate([

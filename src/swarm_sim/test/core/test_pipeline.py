@@ -7,6 +7,7 @@ from swarm_sim.core.guards import clip_speed
 from swarm_sim.core.perception import ObservationFilter
 from swarm_sim.core.pipeline import DronePipeline, policy_inputs, takes_uncertainty
 from swarm_sim.core.safety import SafetyParams, shield
+from swarm_sim.core.view import DroneView
 
 
 class TowardGoal:
@@ -55,8 +56,10 @@ def test_a_step_is_the_filter_then_the_policy_then_the_shield_then_the_clip():
         seen = by_hand(t, IDS, position, velocity, GOAL, OBSTACLES)
         pstd, vstd = by_hand.position_std(), by_hand.velocity_std()
         v = policy.command(**policy_inputs(0, OWN, IDS, *seen, RADII, pstd[0], vstd))[0]
-        v = shield(v, 0, OWN, IDS, seen[0], seen[3], RADII, pstd, safety,
-                   others_velocity=seen[1], velocity_std=vstd, goal=seen[2])
+        view = DroneView(OWN, IDS, seen[0], seen[3], RADII, velocity=seen[1], goal=seen[2],
+                         position_std=pstd[0], velocity_std=vstd, obstacle_std=pstd[1])
+        np.testing.assert_array_equal(pipe.view.position, view.position)   # the public view
+        v = shield(v, 0, view, safety)
         np.testing.assert_array_equal(got, clip_speed(v, 1.5))
         # The neighbour about 0.45 m ahead: the shield changes the command (not only clips it).
         unshielded = clip_speed(policy.command(**policy_inputs(0, OWN, IDS, *seen, RADII))[0],

@@ -9,6 +9,7 @@ import pytest
 
 from swarm_sim.core import safety
 from swarm_sim.core.safety import SafetyParams, shield
+from swarm_sim.core.view import DroneView
 
 
 OWN = np.array([0.0, 0.0, 0.0, 0.0])   # x, y, vx, vy
@@ -35,9 +36,9 @@ def shielded(velocity, others, others_std=None, obstacles=NO_OBSTACLES, obstacle
         velocity_of = np.zeros((len(ids), 3))
         velocity_of[1:, :2] = others_velocity
     velocity_std = None if velocity_std is None else np.r_[0.0, velocity_std]
-    return shield(np.asarray(velocity, dtype=float), 0, OWN, ids, position, centres, radii,
-                  (std, obstacle_std), PARAMS if params is None else params,
-                  others_velocity=velocity_of, velocity_std=velocity_std, goal=goal)
+    view = DroneView(OWN, ids, position, centres, radii, velocity=velocity_of, goal=goal,
+                     position_std=std, velocity_std=velocity_std, obstacle_std=obstacle_std)
+    return shield(np.asarray(velocity, dtype=float), 0, view, PARAMS if params is None else params)
 
 
 def test_off_is_an_exact_pass_through():

@@ -5,6 +5,7 @@ import numpy as np
 from swarm_sim.core.arrays import WorldArrays
 from swarm_sim.core.safety import SafetyParams, shield
 from swarm_sim.core.scene import Perceived, SceneBuilder, shield_margins
+from swarm_sim.core.view import DroneView
 
 
 def _world():
@@ -83,7 +84,8 @@ def test_drawn_margin_is_the_one_the_shield_keeps():
             assert margin[0] == params.distance + params.sigmas * 0.1
         for gap, closing in ((margin[0] + 0.2, True), (margin[0], False),
                              (margin[0] - 0.05, False)):
-            v = shield([1.0, 0.0], 0, [0.0, 0.0, 0.0, 0.0], [1], [[gap, 0.0, 1.0]],
-                       np.zeros((0, 3)), np.zeros(0), std, params, velocity_std=np.array([0.3]),
-                       goal=goal)
+            view = DroneView(np.zeros(4), np.array([1]), np.array([[gap, 0.0, 1.0]]),
+                             np.zeros((0, 3)), np.zeros(0), goal=goal, position_std=std[0],
+                             velocity_std=np.array([0.3]))
+            v = shield([1.0, 0.0], 0, view, params)
             assert (v[0] > 1e-9) == closing, (params, gap, v)
