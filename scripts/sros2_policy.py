@@ -90,9 +90,10 @@ def graph_access(n_drones, scenario_name='deployment'):
     from swarm_sim.core.resources import reward_config_path, scenario_path
     from swarm_sim.core.reward import RewardParams
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import EpisodeSpec
     from swarm_sim.ros import qos
     from swarm_sim.tools.bringup import ComposedGraph, CONTROLLERS, plan_graph
-    from swarm_sim.tools.swarm_up import Supervisor
+    from swarm_sim.tools.swarm_up_ros import Supervisor
 
     path = scenario_path(scenario_name)
     scenario = load_scenario(path, {'n_drones': n_drones})
@@ -101,7 +102,8 @@ def graph_access(n_drones, scenario_name='deployment'):
         context = Context()
         rclpy.init(context=context, args=[])
         executor = SingleThreadedExecutor(context=context)
-        graph = ComposedGraph(plan_graph(path, scenario, controller), executor, context=context)
+        graph = ComposedGraph(plan_graph(path, scenario, EpisodeSpec(controller=controller)),
+                              executor, context=context)
         try:
             graph.start()
             for node in graph.nodes.values():
