@@ -269,6 +269,11 @@ def test_a_run_folders_spec_flies_that_run_again_and_the_flags_given_win(tmp_pat
     assert other.returncode == 0, other.stderr[-3000:]
     assert summary_other['seed'] == 602 and summary_other['shield'] is False
     assert summary_other['filter_sigma'] == 0.8 and summary_other['model'] == 'gnn_robust'
+    # Another controller than the file's: its own default model, not the file's.
+    boids, summary_boids, _ = swarm_up(tmp_path / 'd', '--spec', str(tmp_path / 'a' / 'spec.yaml'),
+                                       '--controller', 'boids', '--duration', '1')
+    assert boids.returncode == 0, boids.stderr[-3000:]
+    assert summary_boids['controller'] == 'boids' and summary_boids['model'] == 'default'
 
 
 def test_dry_run_prints_a_command_per_node_and_starts_and_writes_nothing(tmp_path):

@@ -200,6 +200,8 @@ def episode_from_args(args):
     if args.filter_motion is not None:
         perception = replace(perception, filter_motion=args.filter_motion)
     controller = changes.get('controller', base.controller)
+    if controller != base.controller and args.model is None:   # the file's model is another's
+        changes['model'] = None
     if controller not in CONTROLLERS:   # a spec file may name any controller
         raise UsageError(f"--spec {args.spec}: controller {controller!r} is not installed "
                          f"(installed: {', '.join(sorted(CONTROLLERS))})")
