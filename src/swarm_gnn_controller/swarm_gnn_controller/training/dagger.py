@@ -124,15 +124,13 @@ class DaggerConfig:
         flies with the relays' sigma, filtered at it (``filter``) with ``filter_motion``,
         shielded (``shield``) with ``safety`` over the shield's defaults.
         """
-        from swarm_sim.core.noise import NoiseParams
         from swarm_sim.core.safety import SafetyParams
-        from swarm_sim.core.spec import EpisodeSpec, PerceptionParams
+        from swarm_sim.core.spec import noisy_spec
 
-        return EpisodeSpec(
-            controller='gnn', duration_s=self.duration_s or None,
-            noise=NoiseParams.uniform_sigma(sigma),
-            perception=PerceptionParams(sigma if self.filter else 0.0, self.filter_motion),
-            safety=SafetyParams(**self.safety) if self.shield else None, transport='inproc')
+        return noisy_spec(sigma, self.filter_motion if self.filter else None,
+                          SafetyParams(**self.safety) if self.shield else None,
+                          controller='gnn', duration_s=self.duration_s or None,
+                          transport='inproc')
 
 
 # ----------------------------------------------------------------------------- loop

@@ -145,6 +145,15 @@ class SafetyParams:
         return np.maximum(self.distance, chance)
 
 
+    def obstacle_margins(self, radii, std):
+        """Return the margins [m] kept from obstacle centres (M,), one per obstacle.
+
+        ``radius + obstacle_distance + sigmas * std``; ``radii`` and ``std`` (M,) [m].
+        """
+        return (np.asarray(radii, dtype=float) + self.obstacle_distance
+                + self.sigmas * np.asarray(std, dtype=float))
+
+
 def contact_probability(distance, std, contact_distance):
     """Return P(|X| < contact_distance) for X ~ N(distance * e, std^2 I_2) (broadcast).
 
@@ -207,8 +216,7 @@ def shield(velocity, drone_id, view, params):
                      float(np.linalg.norm(np.asarray(view.goal, dtype=float)[:2] - here)))
     others_vstd = velocity_std[others]
     margin_drones = params.drone_margins(position_std[others], others_vstd, goal_distance)
-    margin_obstacles = (np.asarray(view.obstacle_radii, dtype=float) + params.obstacle_distance
-                        + params.sigmas * obstacle_std)
+    margin_obstacles = params.obstacle_margins(view.obstacle_radii, obstacle_std)
     away = np.zeros(len(to_drones))
     if view.velocity is not None and len(away):
         toward = offsets[0] / np.maximum(to_drones, 1e-9)[:, None]

@@ -217,6 +217,5 @@ def shield_margins(safety, own, goal, position_std, obstacle_radii, velocity_std
     goal_distance = float(np.linalg.norm(np.asarray(goal, dtype=float)[:2]
                                          - np.asarray(own, dtype=float)[:2]))
     drones = safety.drone_margins(others_std, velocity_std, goal_distance)
-    obstacles = (np.asarray(obstacle_radii, dtype=float) + safety.obstacle_distance
-                 + safety.sigmas * np.asarray(obstacle_std, dtype=float))
+    obstacles = safety.obstacle_margins(obstacle_radii, obstacle_std)
     return drones, obstacles

@@ -116,6 +116,19 @@ class EpisodeSpec:
         return overrides
 
 
+def noisy_spec(sigma, filter_motion=None, safety=None, **fields):
+    """Return an EpisodeSpec of relays at noise ``sigma`` and controllers that assume it.
+
+    The relays add ``sigma`` to positions, velocities, goal and obstacles; the controllers
+    filter assuming it with ``filter_motion`` (None: no filter) and shield with ``safety``
+    (None: no shield). ``fields``: the spec's other fields.
+    """
+    return EpisodeSpec(
+        noise=NoiseParams.uniform_sigma(sigma),
+        perception=PerceptionParams(sigma if filter_motion else 0.0, filter_motion or 'cv'),
+        safety=safety, **fields)
+
+
 def spec_to_dict(spec):
     """Return the YAML form of ``spec`` as plain data (every key, defaults included)."""
     data = {f.name: getattr(spec, f.name) for f in fields(EpisodeSpec)}

@@ -70,15 +70,13 @@ def resolve_model(episode):
     Under perception noise (any sigma of the relays > 0) the default is the model the
     controller package declares for noise (``noise_model``), if it has one.
     """
-    from dataclasses import replace as replace_field
-
     if episode.model:
         return episode
     kind = CONTROLLERS[episode.controller]
     n = episode.noise
     noisy = max(n.position_sigma, n.velocity_sigma, n.goal_sigma, n.obstacle_sigma) > 0
-    return replace_field(episode, model=kind.noise_model if noisy and kind.noise_model
-                         else kind.default_model)
+    return replace(episode, model=kind.noise_model if noisy and kind.noise_model
+                   else kind.default_model)
 
 
 def plan_graph(scenario_file, scenario, episode=None, recording=False, markers=False,

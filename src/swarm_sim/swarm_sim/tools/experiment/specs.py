@@ -87,13 +87,10 @@ def trial_spec(controller, model, sigma, seed=None, n_drones=None, duration=None
     The relays' ``sigma`` is on positions, velocities, goal and obstacles; ``+kf`` or ``+imm``
     filters assuming it, ``+shield`` shields with the shield's defaults.
     """
-    from swarm_sim.core.noise import NoiseParams
     from swarm_sim.core.safety import SafetyParams
-    from swarm_sim.core.spec import EpisodeSpec, PerceptionParams
+    from swarm_sim.core.spec import noisy_spec
 
     kind, filtered, shielded = split_suffixes(controller)
-    return EpisodeSpec(
-        controller=kind, model=model, seed=seed, n_drones=n_drones or 0, duration_s=duration,
-        noise=NoiseParams.uniform_sigma(sigma),
-        perception=PerceptionParams(sigma if filtered else 0.0, filtered or 'cv'),
-        safety=SafetyParams() if shielded else None, transport=transport)
+    return noisy_spec(sigma, filtered, SafetyParams() if shielded else None, controller=kind,
+                      model=model, seed=seed, n_drones=n_drones or 0, duration_s=duration,
+                      transport=transport)
