@@ -297,9 +297,12 @@ def test_realtime_episode_starts_its_clock_once_every_drone_answered_step_0(
     silent_pid = probe.create_publisher(MotorCommand, '/drone2/motor_rpm', qos.COMMAND)
     probe.create_subscription(Odometry, '/drone2/odom', lambda m: None,
                               qos.state_qos('realtime'))
-    sent = []
-    probe.create_subscription(SwarmState, '/swarm/states', lambda m: sent.append(m.step),
-                              qos.state_qos('realtime'))
+    sent, alive = [], []
+
+    def on_state(m):
+        sent.append(m.step)
+        alive.append([bool(f & SwarmState.FLAG_ALIVE) for f in m.flags[:2]])
+    probe.create_subscription(SwarmState, '/swarm/states', on_state, qos.state_qos('realtime'))
     for node in (sim, *pids, probe):
         executor.add_node(node)
     assert spin_until(executor, lambda: sim._started, timeout_s=10.0)
@@ -307,8 +310,12 @@ def test_realtime_episode_starts_its_clock_once_every_drone_answered_step_0(
     assert sim.step == 0 and sent.count(0) >= 5     # re-sent every 0.1 s, not advanced
     hover = MotorCommand(drone_id=2, step=0, rpm=list(sim.physics.rpm[2]))
     silent_pid.publish(hover)
-    assert spin_until(executor, lambda: sim.step >= 20, timeout_s=10.0)
-    assert max(sim.last_command_step[:2]) >= 19 and sim.late_inputs[:2].sum() <= 2
+    # Causality, not pace: the PIDs answer the states real time now sends, and drones 0 and 1
+    # never lost their rotors. How many steps behind the PIDs run is a wall-clock statistic
+    # (a loaded CI machine had them 2 steps behind at step 20), not this test's claim.
+    assert spin_until(executor, lambda: sim.step >= 20 and min(sim.last_command_step[:2]) >= 19,
+                      timeout_s=10.0)
+    assert all(all(a) for a in alive)
     for node in (*pids, probe, sim):
         executor.remove_node(node)
         node.destroy_node()
