@@ -60,18 +60,16 @@ def _init(model):
 
 
 def _fly(task):
-    from swarm_sim.core.episode import run_episode
-    from swarm_sim.core.noise import NoiseParams
+    from swarm_sim.core.episode import fly
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.safety import SafetyParams
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import noisy_spec
 
     variant, sigma, seed = task
     motion, safety = VARIANTS[variant]
     scenario = load_scenario(scenario_path('deployment'), {'seed': seed})
-    result = run_episode(scenario, _WORKER['policy'], NoiseParams.uniform_sigma(sigma),
-                         filter_sigma=sigma, filter_motion=motion,
-                         safety=SafetyParams(**safety))
+    result = fly(scenario, _WORKER['policy'], noisy_spec(sigma, motion, SafetyParams(**safety)))
     m = result.metrics
     return {'variant': variant, 'seed': seed, 'collisions': int(m['collisions']),
             'drones_at_goal': int(m['drones_at_goal']), 'episode_reward': m['episode_reward'],

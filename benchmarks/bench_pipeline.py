@@ -32,6 +32,7 @@ VARIANTS = {   # name -> (filter motion, SafetyParams overrides or None for no s
 
 
 def time_variant(policy, motion, safety, n_drones, ticks, rng):
+    from swarm_sim.core.noise import Observation
     from swarm_sim.core.pipeline import DronePipeline
     from swarm_sim.core.safety import SafetyParams
 
@@ -47,8 +48,9 @@ def time_variant(policy, motion, safety, n_drones, ticks, rng):
         velocity = rng.normal(0.0, 0.8, truth.shape)
         own = np.r_[truth[0, :2], 0.0, 0.0]
         started = time.perf_counter()
-        pipeline.step(0.2 * k, own, ids, position, velocity, goal + rng.normal(0, 0.8, 3),
-                      centres + rng.normal(0.0, 0.8, centres.shape), radii)
+        seen = Observation(position, velocity, goal + rng.normal(0, 0.8, 3),
+                           centres + rng.normal(0.0, 0.8, centres.shape))
+        pipeline.step(0.2 * k, own, ids, seen, radii)
         times[k] = time.perf_counter() - started
     return float(np.median(times[ticks // 10:]))   # the first ticks open the tracks
 

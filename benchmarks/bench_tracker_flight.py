@@ -45,6 +45,8 @@ class _Probe:
     from tick ``skip_ticks`` on.
     """
 
+    uses_uncertainty = True   # it reads the filter's std of each neighbour
+
     def __init__(self, policy, skip_ticks):
         self.policy = policy
         self.skip_ticks = skip_ticks
@@ -77,18 +79,17 @@ def _init(model):
 
 
 def _fly(task):
-    from swarm_sim.core.episode import run_episode
-    from swarm_sim.core.noise import NoiseParams
+    from swarm_sim.core.episode import fly
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.safety import SafetyParams
     from swarm_sim.core.scenario import load_scenario
+    from swarm_sim.core.spec import noisy_spec
 
     motion, sigma, seed = task
     scenario = load_scenario(scenario_path('deployment'), {'seed': seed})
     skip = round(2.0 * scenario.ctrl_hz)   # from 2 s on: the tracks have settled
     probe = _Probe(_WORKER['policy'], skip)
-    result = run_episode(scenario, probe, NoiseParams.uniform_sigma(sigma), filter_sigma=sigma,
-                         filter_motion=motion, safety=SafetyParams())
+    result = fly(scenario, probe, noisy_spec(sigma, motion, SafetyParams()))
     every = scenario.pid_steps_per_ctrl
     v = result.velocity[::every, :, :2]
     accel = np.diff(v, axis=0) * scenario.ctrl_hz

@@ -386,6 +386,9 @@ class BoidsPolicy:
     ``command`` signature, so the controller nodes are interchangeable.
     """
 
+    #: The Boids rules use no uncertainty (``swarm_sim.core.policy.Policy``).
+    uses_uncertainty = False
+
     def __init__(self, params: BoidsParams):
         self.params = params
 

@@ -27,6 +27,11 @@ class GnnPolicy:
 
     """
 
+    @property
+    def uses_uncertainty(self) -> bool:
+        """Whether the model's sender features include the estimates' std (``others_std``)."""
+        return self.dynamics.features.uncertainty
+
     def __init__(self, dynamics: GnnDynamics, dt: float, device='cpu',
                  max_delta_v: Optional[float] = None, source: str = ''):
         self.device = torch.device(device)

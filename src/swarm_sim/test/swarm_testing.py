@@ -94,6 +94,7 @@ def controller_round_trip(node, context, executor, drone_id, position, velocity,
 
     from swarm_msgs.msg import SwarmState, World
     from swarm_sim.core.pipeline import policy_inputs
+    from swarm_sim.core.view import DroneView
     from swarm_sim.ros import qos
     from swarm_sim.ros.codec import fill_swarm_state, fill_world
 
@@ -133,5 +134,6 @@ def controller_round_trip(node, context, executor, drone_id, position, velocity,
         executor.remove_node(node)
         probe.destroy_node()
     own = np.array([*position[drone_id, :2], *velocity[drone_id, :2]])
-    return commands[0], policy_inputs(drone_id, own, ids, position, velocity, world.goal,
-                                      world.obstacle_centres, world.obstacle_radii)
+    view = DroneView.exact(own, ids, position, world.obstacle_centres, world.obstacle_radii,
+                           velocity=velocity, goal=world.goal)
+    return commands[0], policy_inputs(drone_id, view)

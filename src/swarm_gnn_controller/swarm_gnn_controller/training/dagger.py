@@ -9,7 +9,7 @@ learner fly and the expert label what it visits. Each round:
 1. the current learner flies ``episodes_per_round`` procedural scenarios
    (``swarm_sim.core.procedural``, the ``train`` seed range, a new block of seeds every round)
    in-process through the PID and the physics, with the per-drone pipeline the controller node
-   uses (``swarm_sim.core.episode.run_episode``: relay, filter, policy, shield, clip);
+   uses (``swarm_sim.core.episode.fly``: relay, filter, policy, shield, clip);
 2. at every controller tick the Boids expert labels each drone's view: the velocity setpoint
    it would command from the *true* state (``BoidsPolicy.command`` on the drone's inputs built
    from the truth, not from what the learner perceives);

@@ -27,6 +27,9 @@ class LabellingPolicy:
     is then the expert's command from the truth, the learner's input the view it flies on.
     """
 
+    #: It keeps each sample's ``others_std`` as training data, whatever the learner uses.
+    uses_uncertainty = True
+
     def __init__(self, learner, expert, label_safety=None):
         self.learner = learner
         self.expert = expert

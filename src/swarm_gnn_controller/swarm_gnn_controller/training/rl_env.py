@@ -1,7 +1,7 @@
 """Vectorised reinforcement-learning environment over the in-process runner's cores (no ROS).
 
 ``E`` episodes of one scenario fly side by side, each in its own PyBullet world
-(``swarm_sim.core.physics.SwarmPhysics``), with the loop of ``swarm_sim.core.episode.run_episode``
+(``swarm_sim.core.physics.SwarmPhysics``), with the loop of ``swarm_sim.core.episode.fly``
 restated step by step: on a controller tick every drone's
 :class:`~swarm_sim.core.noise.NoiseChannel` observes the truth (own state perfect, everything else
 noisy) and the drone gets its local view (``swarm_sim.core.pipeline.DronePipeline``, the controller
@@ -14,7 +14,7 @@ per decision). An episode ends on its first physical contact (drone-drone, drone
 or after ``duration_s``; a finished episode stands still until the next ``reset``.
 
 With the same policy, seed and noise, and no contact, the sum of the rewards plus the reward of
-the initial state is ``run_episode``'s ``episode_reward`` times N (the tests check it).
+the initial state is ``fly``'s ``episode_reward`` times N (the tests check it).
 """
 
 from dataclasses import dataclass
@@ -23,7 +23,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from swarm_sim.core.episode import LoopParams
-from swarm_sim.core.noise import NoiseChannel, NoiseParams
+from swarm_sim.core.noise import NoiseChannel, NoiseParams, Observation
 from swarm_sim.core.physics import SwarmPhysics
 from swarm_sim.core.pid import VelocityPid
 from swarm_sim.core.pipeline import DronePipeline
@@ -220,13 +220,11 @@ class SwarmEnv:
             for i in ids:
                 pipeline = self._pipelines[e * n + i]
                 own = np.array([pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1]])
-                true.append(pipeline.truth_inputs(own, ids, pos, vel, w.goal,
-                                                  w.obstacle_centres, w.obstacle_radii))
+                truth = Observation(pos, vel, w.goal, w.obstacle_centres)
+                true.append(pipeline.truth_inputs(own, ids, truth, w.obstacle_radii))
                 if observe is None or observe[e]:
                     o = self._channels[e][i].observe(ids, pos, vel, w.goal, w.obstacle_centres)
-                    noisy.append(pipeline.perceive(t_s, own, ids, o.position, o.velocity,
-                                                   o.goal, o.obstacle_centres,
-                                                   w.obstacle_radii))
+                    noisy.append(pipeline.perceive(t_s, own, ids, o, w.obstacle_radii))
                 else:
                     noisy.append(true[-1])
         return _stack(noisy), _stack(true)

@@ -54,19 +54,19 @@ def test_labelling_policy_flies_the_learner_and_keeps_the_experts_command():
 
 def test_under_noise_the_learner_flies_its_noisy_view_and_is_labelled_from_the_truth():
     """Privileged imitation, the data path: inputs are what the learner saw, labels the truth's."""
-    from swarm_sim.core.episode import run_episode
-    from swarm_sim.core.noise import NoiseParams
+    from swarm_sim.core.episode import fly
     from swarm_sim.core.pipeline import policy_inputs
     from swarm_sim.core.procedural import generate_scenario
     from swarm_sim.core.safety import SafetyParams
+    from swarm_sim.core.spec import noisy_spec
+    from swarm_sim.core.view import DroneView
     from swarm_sim.core.world import world_arrays
 
     learner, expert = make_policy('default'), make_policy('general_fast')
     policy = labelling.LabellingPolicy(learner, expert)
     scenario = generate_scenario(2_000_000).replace(duration_s=3.0)
     sigma = 0.8
-    result = run_episode(scenario, policy, NoiseParams.uniform_sigma(sigma), filter_sigma=sigma,
-                         safety=SafetyParams())
+    result = fly(scenario, policy, noisy_spec(sigma, 'cv', SafetyParams()))
     n, every = scenario.n_drones, scenario.pid_steps_per_ctrl
     ids, world = np.arange(n), world_arrays(scenario)
     assert len(policy.samples) == n * (round(3.0 * scenario.ctrl_hz))
@@ -74,8 +74,9 @@ def test_under_noise_the_learner_flies_its_noisy_view_and_is_labelled_from_the_t
     for j, (own, others, goal, obstacles, radii, label, flown) in enumerate(policy.samples):
         tick, i = divmod(j, n)
         position, velocity = result.position[tick * every], result.velocity[tick * every]
-        truth = policy_inputs(i, np.r_[position[i, :2], velocity[i, :2]], ids, position,
-                              velocity, world.goal, world.obstacle_centres, world.obstacle_radii)
+        truth = policy_inputs(i, DroneView.exact(
+            np.r_[position[i, :2], velocity[i, :2]], ids, position, world.obstacle_centres,
+            world.obstacle_radii, velocity=velocity, goal=world.goal))
         np.testing.assert_allclose(own, truth['own'][0], atol=1e-6)      # own state: exact
         # The label is the expert's command from the truth ...
         np.testing.assert_allclose(label, expert.command(**truth)[0], atol=1e-5)

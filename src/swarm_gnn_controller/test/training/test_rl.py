@@ -27,11 +27,12 @@ from swarm_gnn_controller.training.rl_env import clip_speeds, SwarmEnv
 
 
 swarm_sim = pytest.importorskip('swarm_sim')
-from swarm_sim.core.episode import run_episode  # noqa: E402
+from swarm_sim.core.episode import fly  # noqa: E402
 from swarm_sim.core.guards import clip_speed  # noqa: E402
 from swarm_sim.core.noise import NoiseParams  # noqa: E402
 from swarm_sim.core.reward import RewardParams, step_reward  # noqa: E402
 from swarm_sim.core.scenario import Obstacle, Scenario  # noqa: E402
+from swarm_sim.core.spec import EpisodeSpec  # noqa: E402
 
 
 def scenario(duration=2.0, **kw):
@@ -40,7 +41,7 @@ def scenario(duration=2.0, **kw):
 
 
 class PerRow:
-    """A policy called one drone at a time, as run_episode calls it."""
+    """A policy called one drone at a time, as ``fly`` calls it."""
 
     def __init__(self, policy):
         self.policy = policy
@@ -73,7 +74,7 @@ def test_reset_and_step_shapes():
 def test_episode_equals_the_in_process_runner(gnn):
     sc = scenario(duration=3.0)
     noise = NoiseParams.uniform_sigma(0.2)
-    expected = run_episode(sc, gnn, noise, seed=7).metrics['episode_reward']
+    expected = fly(sc.replace(seed=7), gnn, EpisodeSpec(noise=noise)).metrics['episode_reward']
     with SwarmEnv(sc, 1, noise, end_on_collision=False) as env:
         obs, _, r0 = env.reset([7])
         total = r0.sum()
@@ -229,7 +230,7 @@ def test_train_rl_writes_a_checkpoint_that_flies(tmp_path, capsys):
     assert load_checkpoint(out).train_config['objective'] == 'ppo'
     policy = GnnPolicy.from_checkpoint(str(out))
     sc = scenario(duration=3.0)
-    result = run_episode(sc, policy, NoiseParams.uniform_sigma(0.1))
+    result = fly(sc, policy, EpisodeSpec(noise=NoiseParams.uniform_sigma(0.1)))
     assert np.isfinite(result.metrics['episode_reward'])
     goal_distance = np.linalg.norm(result.position[:, :, :2] - np.array(sc.goal), axis=2)
     assert goal_distance[-1].mean() < goal_distance[0].mean() - 1.0

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from swarm_sim.core.guards import SetpointGuard
-from swarm_sim.core.noise import NoiseChannel, NoiseParams
+from swarm_sim.core.noise import NoiseChannel, Observation
 from swarm_sim.core.physics import DRONE_DRONE, SwarmPhysics
 from swarm_sim.core.pid import DronePid
 from swarm_sim.core.pipeline import DronePipeline
@@ -46,30 +46,16 @@ class EpisodeResult:
 
 
 def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
-    """Fly one episode of ``scenario`` as ``spec`` (an EpisodeSpec) describes it; EpisodeResult.
-
-    ``scenario`` is the loaded scenario, with the spec's overrides
-    (``spec.scenario_overrides()``) or procedural; the spec gives every relay's noise and every
-    controller's filter and shield. The in-process flight of ``swarm_up --transport inproc``,
-    the experiments and DAgger: :func:`run_episode` with the spec's settings.
-    """
-    return run_episode(scenario, policy, spec.noise, reward=reward, loop=loop,
-                       dead_controllers=dead_controllers,
-                       filter_sigma=spec.perception.filter_sigma, safety=spec.safety,
-                       filter_motion=spec.perception.filter_motion)
-
-
-def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
-                dead_controllers=(), filter_sigma=0.0, safety=None, filter_motion='cv'):
     """Fly one episode of ``scenario`` with ``policy`` on every drone; return EpisodeResult.
 
-    ``noise`` is every relay's channel; ``seed`` (default: the scenario's) seeds the relays as
-    the bring-up does; ``dead_controllers`` lists drones whose controller never answers (their
-    PID failsafe holds position); ``filter_sigma`` > 0 runs each controller's observations
-    through a :class:`swarm_sim.core.perception.ObservationFilter` assuming that noise (the
-    controller node's ``filter_sigma``; ``filter_motion`` its model of the other drones'
-    motion, ``'cv'`` or ``'imm'``); ``safety`` (:class:`swarm_sim.core.safety.SafetyParams`)
-    shields every command (the controller node's ``safety_*`` parameters; default off).
+    This is the in-process flight of ``swarm_up --transport inproc``, the experiments, DAgger
+    and the benchmarks. ``scenario`` is the loaded scenario, with the spec's overrides
+    (``spec.scenario_overrides()``) or procedural; its seed seeds the relays as the bring-up
+    does. ``spec`` (:class:`swarm_sim.core.spec.EpisodeSpec`) gives every relay's noise
+    (``spec.noise``), every controller's filter (``spec.perception``) and shield
+    (``spec.safety``, None: none). ``reward`` and ``loop`` default to the nodes' parameters;
+    ``dead_controllers`` lists drones whose controller never answers (their PID failsafe holds
+    position).
 
     A ``policy`` with a ``see_truth`` method (a labelling policy for privileged imitation,
     :class:`swarm_gnn_controller.training.labelling.LabellingPolicy`) is handed, just before each
@@ -77,20 +63,20 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
     filtered view (same keyword arguments as ``command``). The flight does not depend on it.
     """
     started = time.perf_counter()
-    noise = NoiseParams() if noise is None else noise
     reward = RewardParams() if reward is None else reward
     loop = LoopParams() if loop is None else loop
-    sc = scenario
-    seed = sc.seed if seed is None else int(seed)
+    sc, perception = scenario, spec.perception
+    seed = sc.seed
     n = sc.n_drones
     ids = np.arange(n)
     world = world_arrays(sc)
     period_ns = 1_000_000_000 // sc.pid_hz
     ctrl_every = sc.pid_steps_per_ctrl
     max_step = round(sc.duration_s * sc.pid_hz)
-    channels = [NoiseChannel(noise, seed, i) for i in ids]
-    pipelines = [DronePipeline(i, policy, filter_sigma, safety, loop.ctrl_max_speed,
-                               filter_motion=filter_motion) for i in ids]
+    channels = [NoiseChannel(spec.noise, seed, i) for i in ids]
+    pipelines = [DronePipeline(i, policy, perception.filter_sigma, spec.safety,
+                               loop.ctrl_max_speed, filter_motion=perception.filter_motion)
+                 for i in ids]
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
     pids = [DronePid(pid_hz=sc.pid_hz) for _ in ids]
     metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,
@@ -108,7 +94,8 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                 break
             if k % ctrl_every == 0:
                 # Handed to a labelling policy's see_truth; the flight does not depend on it.
-                truth = (state.position, state.velocity, world.goal, world.obstacle_centres)
+                truth = Observation(state.position, state.velocity, world.goal,
+                                    world.obstacle_centres)
                 for i in ids:
                     obs = channels[i].observe(ids, state.position, state.velocity, world.goal,
                                               world.obstacle_centres)
@@ -116,9 +103,8 @@ def run_episode(scenario, policy, noise=None, seed=None, reward=None, loop=None,
                         continue
                     own = np.array([state.position[i, 0], state.position[i, 1],
                                     state.velocity[i, 0], state.velocity[i, 1]])
-                    v = pipelines[i].step(k / sc.pid_hz, own, ids, obs.position, obs.velocity,
-                                          obs.goal, obs.obstacle_centres,
-                                          world.obstacle_radii, truth=truth)
+                    v = pipelines[i].step(k / sc.pid_hz, own, ids, obs, world.obstacle_radii,
+                                          truth=truth)
                     guards[i].set(t_ns, v)
             rpm = np.empty((n, 4))
             position, quaternion, velocity = (a.tolist() for a in (

@@ -2,7 +2,7 @@
 
 Every place that flies a drone runs this one object: the controller node
 (:mod:`swarm_sim.ros.nodes.controller_node`) on each controller tick, the in-process runner
-(:func:`swarm_sim.core.episode.run_episode`) and the reinforcement-learning environment
+(:func:`swarm_sim.core.episode.fly`) and the reinforcement-learning environment
 (``swarm_gnn_controller.training.rl_env``). So the ROS graph, the in-process runs and training
 see a drone's inputs and clip its outputs the same way, bit for bit.
 
@@ -20,54 +20,39 @@ world:
 caller that evaluates the policy for many drones in one batch (the RL environment).
 """
 
-import inspect
-
 import numpy as np
 
 from swarm_sim.core.guards import clip_speed
 from swarm_sim.core.perception import ObservationFilter
+from swarm_sim.core.policy import uses_uncertainty
 from swarm_sim.core.safety import SafetyParams, shield
 from swarm_sim.core.view import DroneView
 
 
-def policy_inputs(drone_id, own, ids, position, velocity, goal, obstacle_centres,
-                  obstacle_radii, position_std=None, velocity_std=None):
+def policy_inputs(drone_id, view, uncertain=False):
     """Return the keyword arguments of ``policy.command`` for one drone (batch of one).
 
-    ``own`` (4,) the drone's own x, y, vx, vy (perfect); ``ids`` (N,), ``position`` and
-    ``velocity`` (N, 3) the observed swarm (the drone's own row is dropped); ``goal`` (3,),
-    ``obstacle_centres`` (M, 3) and ``obstacle_radii`` (M,) the observed world;
-    ``position_std`` and ``velocity_std`` (N,) the uncertainty of each row's estimate
-    (:class:`swarm_sim.core.perception.ObservationFilter`), passed on as ``others_std`` (1, K, 2)
-    when given.
+    ``view`` (:class:`~swarm_sim.core.view.DroneView`) is what drone ``drone_id`` knows; its
+    own row, if there, is dropped from the others. ``uncertain``: also pass the view's
+    uncertainty about each other drone as ``others_std`` (1, K, 2) (a policy that
+    :func:`~swarm_sim.core.policy.uses_uncertainty`).
     """
-    others = np.asarray(ids) != drone_id
-    obs = np.concatenate([position[others, :2], velocity[others, :2]], axis=1)
+    others = np.asarray(view.ids) != drone_id
+    velocity = np.zeros_like(view.position) if view.velocity is None else view.velocity
+    obs = np.concatenate([view.position[others, :2], velocity[others, :2]], axis=1)
     inputs = {
-        'own': np.asarray(own, dtype=float)[None],
+        'own': np.asarray(view.own, dtype=float)[None],
         'others': obs[None],
         'others_mask': np.ones((1, len(obs)), dtype=bool),
-        'goal': np.asarray(goal, dtype=float)[None, :2],
-        'obstacles': np.asarray(obstacle_centres, dtype=float).reshape(-1, 3)[None, :, :2],
-        'obstacle_radii': np.asarray(obstacle_radii, dtype=float)[None],
+        'goal': np.asarray(view.goal, dtype=float)[None, :2],
+        'obstacles': np.asarray(view.obstacle_centres, dtype=float).reshape(-1, 3)[None, :, :2],
+        'obstacle_radii': np.asarray(view.obstacle_radii, dtype=float)[None],
     }
-    if position_std is not None:
-        vstd = np.zeros(len(ids)) if velocity_std is None else velocity_std
-        inputs['others_std'] = np.stack([np.asarray(position_std, dtype=float)[others],
-                                         np.asarray(vstd, dtype=float)[others]], axis=1)[None]
+    if uncertain:
+        position_std, velocity_std, _ = view.stds()
+        inputs['others_std'] = np.stack([position_std[others], velocity_std[others]],
+                                        axis=1)[None]
     return inputs
-
-
-def takes_uncertainty(policy):
-    """Return whether ``policy.command`` takes ``others_std`` (the estimates' uncertainty).
-
-    The GNN and Boids policies do; a policy written before that keyword is handed the inputs
-    it knows.
-    """
-    try:
-        return 'others_std' in inspect.signature(policy.command).parameters
-    except (TypeError, ValueError):
-        return False
 
 
 class DronePipeline:
@@ -75,11 +60,10 @@ class DronePipeline:
 
     Args:
         drone_id: the drone's id (its row in the ``ids`` it is handed).
-        policy: an object with ``command(own, others, others_mask, goal, obstacles,
-            obstacle_radii)`` over a leading batch axis, optionally ``others_std=`` (then it is
-            handed the filter's uncertainty per neighbour) and ``see_truth(**inputs)`` (then
-            :meth:`step` hands it the inputs built from the true state, given ``truth``); None
-            for a caller that only uses :meth:`perceive` and :meth:`guard`.
+        policy: a :class:`~swarm_sim.core.policy.Policy` (handed the filter's uncertainty per
+            neighbour if it ``uses_uncertainty``; with ``see_truth``, :meth:`step` hands it the
+            inputs built from the true state, given ``truth``); None for a caller that only
+            uses :meth:`perceive` and :meth:`guard`.
         filter_sigma: noise sigma the Kalman filter assumes [m, m/s]; 0: no filter.
         filter_motion: the filter's model of the other drones' motion, ``'cv'`` or ``'imm'``
             (:class:`~swarm_sim.core.perception.ObservationFilter`).
@@ -95,7 +79,7 @@ class DronePipeline:
         self.filter = ObservationFilter(filter_sigma, motion=filter_motion)
         self.safety = SafetyParams(distance=0.0) if safety is None else safety
         self.max_speed = float(max_speed)
-        self.uncertain = policy is not None and takes_uncertainty(policy)
+        self.uncertain = policy is not None and uses_uncertainty(policy)
         self._see_truth = getattr(policy, 'see_truth', None)
         self._view = None
 
@@ -104,24 +88,23 @@ class DronePipeline:
         self.filter.reset()
         self._view = None
 
-    def perceive(self, t_s, own, ids, position, velocity, goal, obstacle_centres,
-                 obstacle_radii):
+    def perceive(self, t_s, own, ids, observation, obstacle_radii):
         """Filter one observation; return the policy's keyword arguments (a batch of one).
 
         ``t_s`` the observation's sim time [s]; ``own`` (4,) the drone's own x, y, vx, vy
-        (perfect); ``ids`` (N,), ``position`` and ``velocity`` (N, 3) the observed swarm (the
-        drone's own row, if there, is dropped); ``goal`` (3,), ``obstacle_centres`` (M, 3) and
-        ``obstacle_radii`` (M,) the observed world.
+        (perfect); ``ids`` (N,) the ids of ``observation``'s rows
+        (:class:`~swarm_sim.core.noise.Observation`: the relay's noisy swarm and world; the
+        drone's own row, if there, is dropped); ``obstacle_radii`` (M,).
         """
-        seen = self.filter(t_s, ids, position, velocity, goal, obstacle_centres)
+        o = observation
+        seen = self.filter(t_s, ids, o.position, o.velocity, o.goal, o.obstacle_centres)
         (position_std, obstacle_std), velocity_std = (self.filter.position_std(),
                                                       self.filter.velocity_std())
         self._view = DroneView(
             np.asarray(own, dtype=float), np.asarray(ids), seen[0], seen[3],
             np.asarray(obstacle_radii, dtype=float), velocity=seen[1], goal=seen[2],
             position_std=position_std, velocity_std=velocity_std, obstacle_std=obstacle_std)
-        std = (position_std, velocity_std) if self.uncertain else ()
-        return policy_inputs(self.drone_id, own, ids, *seen, obstacle_radii, *std)
+        return policy_inputs(self.drone_id, self._view, self.uncertain)
 
     @property
     def view(self):
@@ -136,22 +119,23 @@ class DronePipeline:
         velocity = shield(velocity, self.drone_id, view, self.safety)
         return clip_speed(velocity, self.max_speed)
 
-    def truth_inputs(self, own, ids, position, velocity, goal, obstacle_centres,
-                     obstacle_radii):
-        """Return the policy's keyword arguments built from the true state (no filter)."""
-        perfect = (np.zeros(len(ids)), np.zeros(len(ids))) if self.uncertain else ()
-        return policy_inputs(self.drone_id, own, ids, position, velocity, goal,
-                             obstacle_centres, obstacle_radii, *perfect)
+    def truth_inputs(self, own, ids, truth, obstacle_radii):
+        """Return the policy's keyword arguments built from the true state (no filter).
 
-    def step(self, t_s, own, ids, position, velocity, goal, obstacle_centres, obstacle_radii,
-             truth=None):
+        ``truth`` is an :class:`~swarm_sim.core.noise.Observation` of the true swarm and world;
+        every std of the view is zero.
+        """
+        view = DroneView.exact(own, ids, truth.position, truth.obstacle_centres, obstacle_radii,
+                               velocity=truth.velocity, goal=truth.goal)
+        return policy_inputs(self.drone_id, view, self.uncertain)
+
+    def step(self, t_s, own, ids, observation, obstacle_radii, truth=None):
         """Return the drone's command (2,) [m/s] for one observation (see :meth:`perceive`).
 
-        ``truth``: ``(position, velocity, goal, obstacle_centres)`` of the true state, handed
-        to a policy's ``see_truth`` (privileged labels; the command does not depend on it).
+        ``truth``: the true state as an :class:`~swarm_sim.core.noise.Observation`, handed to
+        a policy's ``see_truth`` (privileged labels; the command does not depend on it).
         """
-        inputs = self.perceive(t_s, own, ids, position, velocity, goal, obstacle_centres,
-                               obstacle_radii)
+        inputs = self.perceive(t_s, own, ids, observation, obstacle_radii)
         if self._see_truth is not None and truth is not None:
-            self._see_truth(**self.truth_inputs(own, ids, *truth, obstacle_radii))
+            self._see_truth(**self.truth_inputs(own, ids, truth, obstacle_radii))
         return self.guard(self.policy.command(**inputs)[0])

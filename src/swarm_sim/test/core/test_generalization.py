@@ -87,12 +87,14 @@ def test_time_to_goal_is_the_last_arrival_and_only_when_all_arrived():
     scenario = generate_scenario(seed_range('test', 1)[0], n_drones=3)
     summary = {'collisions': 0, 'drones_at_goal': 3, 'episode_reward': 1.0, 'wall_time_s': 0.1,
                'per_drone': [{'reached_goal': True, 'time_to_goal_s': t} for t in (4, 6, 5)]}
-    row = experiment.generalization_row('boids', 'default', 0.0, 0, 1, scenario, summary)
+    row = experiment.generalization_row(
+        experiment.Episode('boids', 'default', 0.0, 0, 1, None), scenario, summary)
     assert row['time_to_goal_s'] == 6.0 and row['mean_time_to_goal_s'] == 5.0
     assert row['contact_free'] == 1 and row['all_at_goal'] == 1 and not experiment.failed(row)
     summary['per_drone'][1] = {'reached_goal': False, 'time_to_goal_s': None}
     summary.update(drones_at_goal=2, collisions=1)
-    row = experiment.generalization_row('boids', 'default', 0.0, 0, 1, scenario, summary)
+    row = experiment.generalization_row(
+        experiment.Episode('boids', 'default', 0.0, 0, 1, None), scenario, summary)
     assert row['time_to_goal_s'] is None and row['mean_time_to_goal_s'] == 4.5
     assert row['contact_free'] == 0 and row['all_at_goal'] == 0 and experiment.failed(row)
 

@@ -4,14 +4,18 @@ import numpy as np
 import pytest
 
 from swarm_sim.core.guards import clip_speed
+from swarm_sim.core.noise import Observation
 from swarm_sim.core.perception import ObservationFilter
-from swarm_sim.core.pipeline import DronePipeline, policy_inputs, takes_uncertainty
+from swarm_sim.core.pipeline import DronePipeline, policy_inputs
+from swarm_sim.core.policy import Policy, uses_uncertainty
 from swarm_sim.core.safety import SafetyParams, shield
 from swarm_sim.core.view import DroneView
 
 
 class TowardGoal:
     """Flies at 3 m/s towards the perceived goal; records what it was handed."""
+
+    uses_uncertainty = True
 
     def __init__(self):
         self.calls, self.truths = [], []
@@ -26,7 +30,9 @@ class TowardGoal:
         self.truths.append(inputs)
 
 
-class OldSignature:
+class NoUncertainty:
+    """A policy that declares nothing: it is handed no ``others_std``."""
+
     def command(self, own, others, others_mask, goal, obstacles, obstacle_radii):
         return np.ones((len(own), 2))
 
@@ -35,6 +41,11 @@ IDS = np.arange(3)
 OWN = np.array([0.0, 0.0, 0.5, 0.0])
 GOAL = np.array([4.0, 0.0, 1.0])
 OBSTACLES, RADII = np.array([[2.0, 2.0, 1.0]]), np.array([0.3])
+
+
+def observed(position, velocity):
+    """The relay's observation of the swarm and of the test's world."""
+    return Observation(position, velocity, GOAL, OBSTACLES)
 
 
 def swarm(rng):
@@ -52,18 +63,17 @@ def test_a_step_is_the_filter_then_the_policy_then_the_shield_then_the_clip():
     for tick in range(4):
         position, velocity = swarm(rng)
         t = tick * 0.2
-        got = pipe.step(t, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
+        got = pipe.step(t, OWN, IDS, observed(position, velocity), RADII)
         seen = by_hand(t, IDS, position, velocity, GOAL, OBSTACLES)
         pstd, vstd = by_hand.position_std(), by_hand.velocity_std()
-        v = policy.command(**policy_inputs(0, OWN, IDS, *seen, RADII, pstd[0], vstd))[0]
         view = DroneView(OWN, IDS, seen[0], seen[3], RADII, velocity=seen[1], goal=seen[2],
                          position_std=pstd[0], velocity_std=vstd, obstacle_std=pstd[1])
+        v = policy.command(**policy_inputs(0, view, uncertain=True))[0]
         np.testing.assert_array_equal(pipe.view.position, view.position)   # the public view
         v = shield(v, 0, view, safety)
         np.testing.assert_array_equal(got, clip_speed(v, 1.5))
         # The neighbour about 0.45 m ahead: the shield changes the command (not only clips it).
-        unshielded = clip_speed(policy.command(**policy_inputs(0, OWN, IDS, *seen, RADII))[0],
-                                1.5)
+        unshielded = clip_speed(policy.command(**policy_inputs(0, view))[0], 1.5)
         assert not np.allclose(got, unshielded)
 
 
@@ -72,23 +82,24 @@ def test_perceive_then_guard_is_a_step():
     position, velocity = swarm(rng)
     a = DronePipeline(0, TowardGoal(), 0.2, SafetyParams(distance=0.25))
     b = DronePipeline(0, TowardGoal(), 0.2, SafetyParams(distance=0.25))
-    inputs = a.perceive(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
+    inputs = a.perceive(0.0, OWN, IDS, observed(position, velocity), RADII)
     batched = a.guard(a.policy.command(**inputs)[0])
     np.testing.assert_array_equal(
-        batched, b.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII))
+        batched, b.step(0.0, OWN, IDS, observed(position, velocity), RADII))
 
 
 def test_the_uncertainty_goes_only_to_a_policy_that_takes_it():
     rng = np.random.default_rng(6)
     position, velocity = swarm(rng)
-    assert takes_uncertainty(TowardGoal()) and not takes_uncertainty(OldSignature())
+    assert uses_uncertainty(TowardGoal()) and not uses_uncertainty(NoUncertainty())
+    assert isinstance(TowardGoal(), Policy)     # it declares what it consumes
     policy = TowardGoal()
-    DronePipeline(0, policy, 0.5).step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
+    DronePipeline(0, policy, 0.5).step(0.0, OWN, IDS, observed(position, velocity), RADII)
     assert policy.calls[0]['others_std'].shape == (1, 2, 2)
     assert np.all(policy.calls[0]['others_std'][..., 0] > 0)
-    old = DronePipeline(0, OldSignature(), 0.5, max_speed=0.0)
+    old = DronePipeline(0, NoUncertainty(), 0.5, max_speed=0.0)
     np.testing.assert_array_equal(
-        old.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII), [1.0, 1.0])
+        old.step(0.0, OWN, IDS, observed(position, velocity), RADII), [1.0, 1.0])
 
 
 def test_a_labelling_policy_sees_the_truth_and_the_command_does_not_depend_on_it():
@@ -97,10 +108,10 @@ def test_a_labelling_policy_sees_the_truth_and_the_command_does_not_depend_on_it
     true_p, true_v = swarm(np.random.default_rng(8))
     policy = TowardGoal()
     pipe = DronePipeline(0, policy, 0.3)
-    with_truth = pipe.step(0.0, OWN, IDS, noisy_p, noisy_v, GOAL, OBSTACLES, RADII,
-                           truth=(true_p, true_v, GOAL, OBSTACLES))
-    without = DronePipeline(0, TowardGoal(), 0.3).step(0.0, OWN, IDS, noisy_p, noisy_v, GOAL,
-                                                       OBSTACLES, RADII)
+    with_truth = pipe.step(0.0, OWN, IDS, observed(noisy_p, noisy_v), RADII,
+                           truth=observed(true_p, true_v))
+    without = DronePipeline(0, TowardGoal(), 0.3).step(
+        0.0, OWN, IDS, observed(noisy_p, noisy_v), RADII)
     np.testing.assert_array_equal(with_truth, without)
     (truth,) = policy.truths
     np.testing.assert_array_equal(truth['others'][0, :, :2], true_p[1:, :2])
@@ -113,8 +124,8 @@ def test_guard_before_any_observation_is_an_error_and_reset_forgets_the_tracks()
         pipe.guard([1.0, 0.0])
     rng = np.random.default_rng(9)
     position, velocity = swarm(rng)
-    first = pipe.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII)
-    pipe.step(0.2, OWN, IDS, *swarm(rng), GOAL, OBSTACLES, RADII)
+    first = pipe.step(0.0, OWN, IDS, observed(position, velocity), RADII)
+    pipe.step(0.2, OWN, IDS, observed(*swarm(rng)), RADII)
     pipe.reset()
     np.testing.assert_array_equal(
-        pipe.step(0.0, OWN, IDS, position, velocity, GOAL, OBSTACLES, RADII), first)
+        pipe.step(0.0, OWN, IDS, observed(position, velocity), RADII), first)

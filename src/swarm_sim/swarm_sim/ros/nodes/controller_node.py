@@ -30,6 +30,7 @@ from rclpy.node import Node
 from swarm_msgs.msg import SwarmState, World
 from swarm_sim.core.arrays import MessageError
 from swarm_sim.core.guards import IdGuard, StampGate
+from swarm_sim.core.noise import Observation
 from swarm_sim.core.perception import MOTIONS
 from swarm_sim.core.pipeline import DronePipeline
 from swarm_sim.core.safety import SafetyParams
@@ -224,9 +225,10 @@ class ControllerNode(Node):
         states, world = self._states[1], self._world[1]
         # Others whose rotors stopped (no FLAG_ALIVE) are not part of the swarm any more.
         alive = (states.flags & SwarmState.FLAG_ALIVE) > 0
-        velocity = self.pipeline.step(
-            self._states[0] / 1e9, self._own[1], states.ids[alive], states.position[alive],
-            states.velocity[alive], world.goal, world.obstacle_centres, world.obstacle_radii)
+        seen = Observation(states.position[alive], states.velocity[alive], world.goal,
+                           world.obstacle_centres)
+        velocity = self.pipeline.step(self._states[0] / 1e9, self._own[1], states.ids[alive],
+                                      seen, world.obstacle_radii)
         msg = TwistStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
         msg.header.frame_id = 'world'

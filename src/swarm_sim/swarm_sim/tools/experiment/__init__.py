@@ -19,7 +19,7 @@ from swarm_sim.tools.experiment.rows import (
     summarize_generalization,
     trial_row,
 )
-from swarm_sim.tools.experiment.runner import procedural_scenario, run_trials
+from swarm_sim.tools.experiment.runner import Episode, procedural_scenario, run_trials, Trial
 from swarm_sim.tools.experiment.specs import (
     ANCHOR,
     controller_spec,
@@ -32,8 +32,8 @@ from swarm_sim.tools.experiment.specs import (
 
 __all__ = [
     'aggregate', 'ANCHOR', 'build_parser', 'closest_approach', 'CONTACT_M', 'controller_spec',
-    'DEFAULT_GNN', 'failed', 'FIELDS', 'generalization', 'GENERALIZATION_FIELDS',
+    'DEFAULT_GNN', 'Episode', 'failed', 'FIELDS', 'generalization', 'GENERALIZATION_FIELDS',
     'generalization_row', 'main', 'NEAR_MISS_M', 'procedural_scenario', 'run_trials',
     'scenario_experiment', 'split_suffixes', 'suffixes', 'summarize_generalization',
-    'trial_row', 'trial_spec',
+    'Trial', 'trial_row', 'trial_spec',
 ]

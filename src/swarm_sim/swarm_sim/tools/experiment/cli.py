@@ -48,14 +48,14 @@ from swarm_sim.tools.experiment.rows import (
     summarize_generalization,
 )
 from swarm_sim.tools.experiment.runner import (
-    _generalization_key,
     _read_done,
-    _run_procedural_inproc,
-    _run_procedural_ros,
     _run_tasks,
     _upgrade_columns,
+    Episode,
+    generalization_table,
     procedural_scenario,
     run_trials,
+    Trial,
 )
 from swarm_sim.tools.experiment.specs import (
     ANCHOR,
@@ -274,7 +274,7 @@ def scenario_experiment(args):
     duration = args.duration
     seeds = [args.seed + t for t in range(args.trials)]
     if args.command == 'noise-sweep':
-        tasks = [(c, m, s, args.drones, t, seed, duration) for c, m in args.controllers
+        tasks = [Trial(c, m, s, args.drones, t, seed, duration) for c, m in args.controllers
                  for s in args.sigmas for t, seed in enumerate(seeds)]
         rows, _ = run_trials(tasks, args, scenario_file, out_dir, scenario.goal)
         stats = aggregate(rows, 'sigma')
@@ -290,7 +290,7 @@ def scenario_experiment(args):
     else:
         points = [(c, m, n) for c, m in args.controllers for n in args.drones]
         points += [(*args.scaled, n) for n in args.scaled_drones]
-        tasks = [(c, m, args.sigma, n, t, seed, duration) for c, m, n in points
+        tasks = [Trial(c, m, args.sigma, n, t, seed, duration) for c, m, n in points
                  for t, seed in enumerate(seeds)]
         rows, positions = run_trials(tasks, args, scenario_file, out_dir, scenario.goal,
                                      keep_positions=set(points))
@@ -329,14 +329,10 @@ def generalization(args):
             scenarios_digest=hashlib.sha256(scenarios.encode()).hexdigest())
     except (ValueError, FileNotFoundError, OSError) as error:
         return _usage_error(error)
-    tasks = [(c, m, args.sigma, k, seed, args.duration) for c, m in args.controllers
+    tasks = [Episode(c, m, args.sigma, k, seed, args.duration) for c, m in args.controllers
              for k, seed in enumerate(seeds)]
-    rows = _run_tasks(
-        tasks, args, out_dir, fields=GENERALIZATION_FIELDS, key=_generalization_key,
-        task_key=lambda t: (t[0], t[1], t[4]), worker=_run_procedural_inproc, worker_arg=None,
-        run_ros=lambda task: _run_procedural_ros(task, out_dir),
-        keep=_FailurePlots(out_dir / 'failures', args.failure_plots, args.duration),
-        unit='episode')
+    rows = _run_tasks(tasks, args, out_dir, generalization_table(out_dir),
+                      _FailurePlots(out_dir / 'failures', args.failure_plots, args.duration))
     stats = summarize_generalization(rows, args.controllers)
     title = (f'generalization: {args.episodes} procedural scenarios, {args.seeds} seeds '
              f'{seeds[0]}-{seeds[-1]}, noise sigma {args.sigma:g} (95 % Wilson CI)')

@@ -28,9 +28,9 @@ GENERALIZATION_FIELDS = (
 DRONE_BUCKETS = ((3, 5), (6, 8), (9, 12))   # drone counts of the generalization breakdown
 
 
-def trial_row(controller, model, sigma, n_drones, trial, seed, summary, final_position,
-              goal):
-    """Return the CSV row of one finished episode."""
+def trial_row(task, summary, final_position, goal):
+    """Return the CSV row of one finished trial (``task``: its ``runner.Trial``)."""
+    controller, model, sigma, n_drones, trial, seed, _ = task
     goal_distance = np.asarray(summary['final_goal_distance_m'], float)
     reached = [d['time_to_goal_s'] for d in summary['per_drone'] if d['reached_goal']]
     centroid = np.linalg.norm(final_position[:, :2].mean(axis=0) - np.asarray(goal)[:2])
@@ -49,12 +49,14 @@ def trial_row(controller, model, sigma, n_drones, trial, seed, summary, final_po
     }
 
 
-def generalization_row(controller, model, sigma, episode, seed, scenario, summary):
+def generalization_row(task, scenario, summary):
     """Return the CSV row of one finished generalization episode.
 
-    ``time_to_goal_s`` is when the last drone first came within the goal tolerance, None
-    unless every drone did; ``all_at_goal`` counts the drones at the goal at the end.
+    ``task`` is its ``runner.Episode``. ``time_to_goal_s`` is when the last drone first came
+    within the goal tolerance, None unless every drone did; ``all_at_goal`` counts the drones
+    at the goal at the end.
     """
+    controller, model, sigma, episode, seed, _ = task
     n = scenario.n_drones
     reached = [d['time_to_goal_s'] for d in summary['per_drone'] if d['reached_goal']]
     return {

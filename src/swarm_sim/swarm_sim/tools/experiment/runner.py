@@ -4,19 +4,73 @@ In-process trials fly :func:`swarm_sim.core.episode.fly`; ROS trials ``swarm_up 
 --spec`` with the trial's EpisodeSpec.
 """
 
+from collections.abc import Callable
 import csv
-from dataclasses import replace
+from dataclasses import dataclass, replace
 import json
 import os
 from pathlib import Path
 import subprocess
 import sys
 import tempfile
+from typing import NamedTuple
 
 import numpy as np
 
-from swarm_sim.tools.experiment.rows import failed, FIELDS, generalization_row, trial_row
+from swarm_sim.tools.experiment.rows import (
+    failed,
+    FIELDS,
+    GENERALIZATION_FIELDS,
+    generalization_row,
+    trial_row,
+)
 from swarm_sim.tools.experiment.specs import trial_spec
+
+
+class Trial(NamedTuple):
+    """One trial of a noise sweep or a scale study, on the experiment's scenario file."""
+
+    controller: str          # with its suffixes (``gnn+kf+shield``)
+    model: str
+    sigma: float             # [m, m/s] the relays' noise
+    n_drones: int
+    trial: int               # its index at this point of the sweep
+    seed: int
+    duration: float | None   # [s]; None: the scenario's
+
+    def spec(self, transport='inproc'):
+        """Return the trial's EpisodeSpec (``specs.trial_spec``)."""
+        return trial_spec(self.controller, self.model, self.sigma, self.seed, self.n_drones,
+                          self.duration, transport)
+
+
+class Episode(NamedTuple):
+    """One episode of the generalization benchmark, on the procedural scenario of ``seed``."""
+
+    controller: str
+    model: str
+    sigma: float
+    episode: int             # its index in the seed range
+    seed: int
+    duration: float | None   # [s]; None: the scenario's
+
+
+@dataclass(frozen=True)
+class Table:
+    """How one kind of task is flown and recorded in ``trials.csv``.
+
+    ``fields`` are the CSV's columns, ``key(row)`` the key of a CSV row and ``task_key(task)``
+    that of a task; ``worker(task)`` returns (row, trajectory) in a worker process set up by
+    ``_init_worker(worker_arg)``, ``run_ros(task)`` the same on the ROS graph.
+    """
+
+    fields: tuple
+    key: Callable
+    task_key: Callable
+    worker: Callable
+    worker_arg: object
+    run_ros: Callable
+    unit: str = 'trial'
 
 
 _WORKER = {}   # per worker process: the scenario file (if any) and the policies loaded so far
@@ -30,15 +84,15 @@ def _init_worker(scenario_file=None):
     _WORKER['policies'] = {}
 
 
-def _fly_inproc(controller, model, sigma, scenario):
+def _fly_inproc(task, scenario):
     """Fly one episode of ``scenario`` in this process; return (summary, position)."""
     from swarm_sim.core.episode import fly
     from swarm_sim.tools.plugins import policy_factory
 
-    spec = trial_spec(controller, model, sigma)
-    key = (spec.controller, model)
+    spec = trial_spec(task.controller, task.model, task.sigma)
+    key = (spec.controller, task.model)
     if key not in _WORKER['policies']:
-        _WORKER['policies'][key] = policy_factory(spec.controller)(model)
+        _WORKER['policies'][key] = policy_factory(spec.controller)(task.model)
     result = fly(scenario, _WORKER['policies'][key], spec)
     return {**result.metrics, 'wall_time_s': result.wall_time_s}, result.position
 
@@ -47,15 +101,12 @@ def _run_inproc(task):
     """Run one trial in a worker process; return its CSV row and trajectory."""
     from swarm_sim.core.scenario import load_scenario
 
-    controller, model, sigma, n_drones, trial, seed, duration = task
-    overrides = {'n_drones': n_drones, 'seed': seed}
-    if duration:
-        overrides['duration_s'] = duration
+    overrides = {'n_drones': task.n_drones, 'seed': task.seed}
+    if task.duration:
+        overrides['duration_s'] = task.duration
     scenario = load_scenario(_WORKER['scenario_file'], overrides)
-    summary, position = _fly_inproc(controller, model, sigma, scenario)
-    row = trial_row(controller, model, sigma, n_drones, trial, seed, summary, position[-1],
-                    scenario.goal)
-    return row, position
+    summary, position = _fly_inproc(task, scenario)
+    return trial_row(task, summary, position[-1], scenario.goal), position
 
 
 def procedural_scenario(seed, duration=None):
@@ -71,20 +122,16 @@ def _run_procedural_inproc(task):
 
     The trajectory only of a failed episode (None otherwise): the parent plots only failures.
     """
-    controller, model, sigma, episode, seed, duration = task
-    scenario = procedural_scenario(seed, duration)
-    summary, position = _fly_inproc(controller, model, sigma, scenario)
-    row = generalization_row(controller, model, sigma, episode, seed, scenario, summary)
+    scenario = procedural_scenario(task.seed, task.duration)
+    summary, position = _fly_inproc(task, scenario)
+    row = generalization_row(task, scenario, summary)
     return row, position if failed(row) else None
 
 
-def _swarm_up(task, run_dir, scenario_file, controller, model, sigma, seed, n_drones=None,
-              duration=None):
-    """Fly one episode with ``swarm_up --compose`` into ``run_dir``; return (summary, position)."""
+def _swarm_up(task, spec, run_dir):
+    """Fly ``spec`` with ``swarm_up --compose`` into ``run_dir``; return (summary, position)."""
     from swarm_sim.core.spec import dump_spec
 
-    spec = replace(trial_spec(controller, model, sigma, seed, n_drones, duration, 'ros'),
-                   scenario=str(scenario_file))
     spec_file = Path(run_dir) / 'trial_spec.yaml'   # run_dir: the trial's temporary folder
     spec_file.write_text(dump_spec(spec), encoding='utf-8')
     command = [sys.executable, '-m', 'swarm_sim.tools.swarm_up', '--quiet', '--compose',
@@ -98,27 +145,24 @@ def _swarm_up(task, run_dir, scenario_file, controller, model, sigma, seed, n_dr
 
 
 def _run_ros(task, scenario_file, out_dir, goal):
-    controller, model, sigma, n_drones, trial, seed, duration = task
+    spec = replace(task.spec('ros'), scenario=str(scenario_file))
     with tempfile.TemporaryDirectory(dir=out_dir, prefix='.trial.') as run_dir:
-        summary, position = _swarm_up(task, run_dir, scenario_file, controller, model, sigma,
-                                      seed, n_drones=n_drones, duration=duration)
-    return trial_row(controller, model, sigma, n_drones, trial, seed, summary,
-                     position[-1], goal), position
+        summary, position = _swarm_up(task, spec, run_dir)
+    return trial_row(task, summary, position[-1], goal), position
 
 
 def _run_procedural_ros(task, out_dir):
     """Fly one generalization episode on the ROS graph, its scenario written to a YAML file."""
     import yaml
 
-    controller, model, sigma, episode, seed, duration = task
-    scenario = procedural_scenario(seed, duration)
+    scenario = procedural_scenario(task.seed, task.duration)
     with tempfile.TemporaryDirectory(dir=out_dir, prefix='.trial.') as run_dir:
         scenario_file = Path(run_dir) / 'scenario.yaml'
         scenario_file.write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
-        summary, position = _swarm_up(task, run_dir, scenario_file, controller, model, sigma,
-                                      scenario.seed)
-    return generalization_row(controller, model, sigma, episode, seed, scenario,
-                              summary), position
+        spec = replace(trial_spec(task.controller, task.model, task.sigma, scenario.seed,
+                                  transport='ros'), scenario=str(scenario_file))
+        summary, position = _swarm_up(task, spec, run_dir)
+    return generalization_row(task, scenario, summary), position
 
 
 def _read_done(csv_path):
@@ -157,35 +201,41 @@ def _key(row):
 
 
 def _task_key(task):
-    return _key({'controller': task[0], 'model': task[1], 'sigma': task[2],
-                 'n_drones': task[3], 'trial': task[4]})
+    return _key(task._asdict())
 
 
 def _generalization_key(row):
     return row['controller'], row['model'], int(row['seed'])
 
 
-def _run_tasks(tasks, args, out_dir, *, fields, key, task_key, worker, worker_arg, run_ros,
-               keep, unit='trial'):
+def generalization_table(out_dir):
+    """Return the :class:`Table` of generalization episodes flown into ``out_dir``."""
+    return Table(GENERALIZATION_FIELDS, _generalization_key,
+                 lambda task: (task.controller, task.model, task.seed),
+                 _run_procedural_inproc, None, lambda task: _run_procedural_ros(task, out_dir),
+                 unit='episode')
+
+
+def _run_tasks(tasks, args, out_dir, table, keep):
     """Run the tasks whose key is not in ``trials.csv`` yet, appending each row as it finishes.
 
-    ``key(row)`` is the key of a CSV row, ``task_key(task)`` that of a task; ``worker(task)``
-    returns (row, trajectory) in a worker process set up by ``_init_worker(worker_arg)``,
-    ``run_ros(task)`` the same on the ROS graph; ``keep(row, trajectory)`` sees every new row.
-    Returns every row of the file, as text (None as '').
+    ``table`` (:class:`Table`) says how they fly and what their rows hold;
+    ``keep(row, trajectory)`` sees every new row. Returns every row of the file, as text (None
+    as '').
     """
     from tqdm import tqdm
 
     csv_path = out_dir / 'trials.csv'
     done = _read_done(csv_path)
-    finished = {key(r) for r in done}
-    todo = [t for t in tasks if task_key(t) not in finished]
+    finished = {table.key(r) for r in done}
+    todo = [t for t in tasks if table.task_key(t) not in finished]
+    worker, worker_arg = table.worker, table.worker_arg
     new_file = not csv_path.exists()
     with csv_path.open('a', newline='') as stream:
-        writer = csv.DictWriter(stream, fieldnames=fields)
+        writer = csv.DictWriter(stream, fieldnames=table.fields)
         if new_file:
             writer.writeheader()
-        bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), unit=unit,
+        bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), unit=table.unit,
                    desc=args.command, disable=args.quiet, file=sys.stderr)
 
         def record(row, position):
@@ -197,7 +247,7 @@ def _run_tasks(tasks, args, out_dir, *, fields, key, task_key, worker, worker_ar
 
         if args.transport == 'ros':
             for task in todo:
-                record(*run_ros(task))
+                record(*table.run_ros(task))
         elif args.ray and todo:
             from swarm_sim.runs.cluster import RayPool
 
@@ -228,8 +278,7 @@ def run_trials(tasks, args, scenario_file, out_dir, goal, keep_positions=()):
         if key in keep_positions and key not in positions:
             positions[key] = position
 
-    done = _run_tasks(tasks, args, out_dir, fields=FIELDS, key=_key, task_key=_task_key,
-                      worker=_run_inproc, worker_arg=str(scenario_file),
-                      run_ros=lambda task: _run_ros(task, scenario_file, out_dir, goal),
-                      keep=keep)
+    table = Table(FIELDS, _key, _task_key, _run_inproc, str(scenario_file),
+                  lambda task: _run_ros(task, scenario_file, out_dir, goal))
+    done = _run_tasks(tasks, args, out_dir, table, keep)
     return done, positions
