@@ -217,8 +217,7 @@ def _avoidance_steer(lateral_vec, lateral, s, speed, heading, margin):
     return away * magnitude[..., None]
 
 
-def _focal_acceleration(p_i, v_i, p_j, v_j, nbr_mask, goal, obstacles, radii, obstacle_mask,
-                        params: BoidsParams):
+def _focal_acceleration(p_i, v_i, p_j, v_j, nbr_mask, goal, obstacles, params: BoidsParams):
     """
     Boids acceleration of F focal agents given K candidate neighbours each.
 
@@ -226,13 +225,16 @@ def _focal_acceleration(p_i, v_i, p_j, v_j, nbr_mask, goal, obstacles, radii, ob
         p_i, v_i: (..., F, dim) focal positions [m] and velocities [m/s].
         p_j, v_j: (..., F or 1, K, dim) candidates.
         nbr_mask: (..., F, K) bool, True where candidate k is a present agent other than i.
-        goal: (..., dim); obstacles: (..., M, dim); radii, obstacle_mask: (..., M).
+        goal: (..., dim).
+        obstacles: ``(centres, radii, mask)``: (..., M, dim) [m], (..., M) [m] and (..., M)
+            bool (True for present obstacles; None: all present).
         params: model parameters.
 
     Returns:
         (..., F, dim) acceleration [m/s^2] before masking of absent focal agents.
 
     """
+    obstacles, radii, obstacle_mask = obstacles
     dim = p_i.shape[-1]
     r_nbr2 = params.neighbor_radius ** 2
     size = max(params.size, _TINY)
@@ -338,7 +340,7 @@ def acceleration(pos, vel, mask, goal, obstacles, obstacle_radii, params: BoidsP
     not_self = ~np.eye(n, dtype=bool)
     nbr_mask = mask[..., None, :] & not_self  # (..., N, N): j present and j != i
     accel = _focal_acceleration(pos, vel, pos[..., None, :, :], vel[..., None, :, :], nbr_mask,
-                                goal, obstacles, obstacle_radii, obstacle_mask, params)
+                                goal, (obstacles, obstacle_radii, obstacle_mask), params)
     return np.where(mask[..., None], accel, 0.0)
 
 
@@ -359,10 +361,9 @@ def step(pos, vel, mask, goal, obstacles, obstacle_radii, params: BoidsParams,
     return np.where(keep, new_pos, 0.0), np.where(keep, new_vel, 0.0)
 
 
-def rollout(pos, vel, mask, goal, obstacles, obstacle_radii, params: BoidsParams, steps: int,
-            obstacle_mask=None):
+def rollout(pos, vel, mask, goal, obstacles, obstacle_radii, params: BoidsParams, steps: int):
     """
-    Simulate ``steps`` states, the first being the given one.
+    Simulate ``steps`` states, the first being the given one (every obstacle present).
 
     Returns ``(pos, vel)`` of shape (..., steps, N, dim) [m], [m/s].
     """
@@ -371,8 +372,7 @@ def rollout(pos, vel, mask, goal, obstacles, obstacle_radii, params: BoidsParams
     out_vel = np.empty_like(out_pos)
     for t in range(steps):
         if t:
-            pos, vel = step(pos, vel, mask, goal, obstacles, obstacle_radii, params,
-                            obstacle_mask)
+            pos, vel = step(pos, vel, mask, goal, obstacles, obstacle_radii, params)
         out_pos[..., t, :, :] = np.where(np.asarray(mask, bool)[..., None], pos, 0.0)
         out_vel[..., t, :, :] = np.where(np.asarray(mask, bool)[..., None], vel, 0.0)
     return out_pos, out_vel
@@ -427,6 +427,6 @@ class BoidsPolicy:
         nbr_mask = np.asarray(others_mask, dtype=bool)[..., None, :]
         if obstacle_mask is not None:
             obstacle_mask = np.asarray(obstacle_mask, dtype=bool)
-        accel = _focal_acceleration(p_i, v_i, p_j, v_j, nbr_mask, goal, obstacles,
-                                    obstacle_radii, obstacle_mask, self.params)
+        accel = _focal_acceleration(p_i, v_i, p_j, v_j, nbr_mask, goal,
+                                    (obstacles, obstacle_radii, obstacle_mask), self.params)
         return clip_norm(v_i + accel * self.params.dt, self.params.max_speed)[..., 0, :]

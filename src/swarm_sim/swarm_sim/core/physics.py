@@ -27,7 +27,6 @@ that pair is closer than ``RELEASE_DISTANCE``; ``step`` reports each onset once,
 
 from dataclasses import dataclass
 import math
-from pathlib import Path
 import weakref
 
 import numpy as np
@@ -358,38 +357,6 @@ class SwarmPhysics:
         else:
             raise ValueError(f'obstacle shape: unknown {o.shape!r}')
         return p.createMultiBody(0.0, collision, visual, list(o.centre), physicsClientId=cid)
-
-    def snapshot_png(self, path, width: int = 960, height: int = 540, target=None,
-                     distance: float | None = None, yaw: float = 45.0, pitch: float = -35.0,
-                     fov: float = 50.0, shadow: bool = False) -> Path:
-        """Render the world with PyBullet's TinyRenderer (works headless) and write a PNG.
-
-        The camera looks at ``target`` (3,) [m] (default: the middle of drones and obstacles)
-        from ``distance`` [m] (default: fits them), at ``yaw`` / ``pitch`` [deg].
-        """
-        cid = self._client
-        pts = [self.state().position]
-        if self.obstacles:
-            pts.append(np.array([o.centre for o in self.obstacles]))
-        pts = np.concatenate(pts)
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        if target is None:
-            target = 0.5 * (lo + hi)
-        if distance is None:
-            distance = max(1.0, 0.9 * float(np.linalg.norm(hi - lo)) + 1.0)
-        view = p.computeViewMatrixFromYawPitchRoll(list(map(float, target)), distance, yaw,
-                                                   pitch, 0.0, 2, physicsClientId=cid)
-        proj = p.computeProjectionMatrixFOV(fov, width / height, 0.05, 100.0,
-                                            physicsClientId=cid)
-        w, h, rgba, _, _ = p.getCameraImage(width, height, view, proj,
-                                            renderer=p.ER_TINY_RENDERER, shadow=int(shadow),
-                                            physicsClientId=cid)
-        import matplotlib.image
-
-        rgb = np.reshape(np.asarray(rgba, dtype=np.uint8), (h, w, 4))[:, :, :3]
-        path = Path(path)
-        matplotlib.image.imsave(path, rgb, format='png')
-        return path
 
     # -- lifetime --------------------------------------------------------------------------
 

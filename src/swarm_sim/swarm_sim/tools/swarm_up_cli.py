@@ -40,6 +40,18 @@ class UsageError(Exception):
     """Bad command line or configuration: one line for the user, exit status 2."""
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds ``(default: X)`` where X is a value.
+
+    A None default (the spec's or the scenario's, as the help text says) gets no suffix.
+    """
+
+    def _get_help_string(self, action):
+        if action.default is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def build_parser():
     """Return the command-line parser of swarm_up."""
     parser = argparse.ArgumentParser(
@@ -49,7 +61,7 @@ def build_parser():
                     'run folder (summary.json, states.npz, trajectory.png, logs/).',
         epilog='example: ros2 run swarm_sim swarm_up --drones 5 --controller gnn --model '
                'gnn_noise --noise 0.2 --output results/run',
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=_HelpFormatter)
     parser.add_argument('--spec', metavar='FILE', default=None,
                         help="episode spec YAML (swarm_sim.core.spec; a run folder's spec.yaml "
                              'flies that run again); the flags below that are given win over '

@@ -9,6 +9,7 @@ from pathlib import Path
 import signal
 import sys
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -375,8 +376,8 @@ def run_ros(args, scenario_file, scenario, model, reward):
     status = 1
     teardown = Teardown(urgent=interrupted.since(interrupted.count))
     try:
-        results = _ros_results(args, scenario, model, supervisor, deaths, restarts, failure,
-                               started, ended, startup_limit)
+        outcome = _Outcome(started, ended, startup_limit, deaths, restarts, failure)
+        results = _ros_results(args, scenario, model, supervisor, outcome)
         status = report(args, scenario, model, *results, results[0]['failure'])
     finally:   # whatever happened above: no process of the graph is left behind
         # The graph's stop (15 s), then four steps: past them, the kernel ends this process.
@@ -445,13 +446,24 @@ def _uncontrolled_failure(scenario, supervisor):
     return '; '.join(parts) or None
 
 
-def _ros_results(args, scenario, model, supervisor, deaths, restarts, failure, started, ended,
-                 startup_limit_s):
+class _Outcome(NamedTuple):
+    """What the bring-up saw of the graph's processes, beside the states it recorded."""
+
+    started: float           # [s, time.monotonic()] the bring-up's start
+    ended: float             # [s, time.monotonic()] the end of its flight loop
+    startup_limit_s: float   # [s] --startup-timeout, as resolved
+    deaths: list             # {'node', 'exit_code', 'sim_time_s'} of each node that died
+    restarts: list           # {'node', 'sim_time_s'} of each restart
+    failure: str | None      # why the run failed, None if it did not (yet)
+
+
+def _ros_results(args, scenario, model, supervisor, outcome):
     """Return (summary, t, position, velocity) of the flight the bring-up's node recorded.
 
     A flight that ran to its end still fails (``completed: false``, the ``failure`` line) when
     a drone flew without its controller or its PID, as the states flag it.
     """
+    started, ended, startup_limit_s, deaths, restarts, failure = outcome
     k = supervisor.last_step
     wall = ended - (supervisor.first_state_wall or started)
     sim_time = max(k, 0) / scenario.pid_hz

@@ -18,6 +18,8 @@ import numpy as np
 
 
 CONTACT_SHOW_S = 1.0   # [s sim time] a contact's cross stays this long
+TRAIL_S = 4.0          # [s sim time] each drone's trail shows this much of its path
+DPI = 72               # frames are 6 x 6 inches at this resolution
 
 
 def frame_steps(t, frame_dt):
@@ -35,8 +37,7 @@ def frame_steps(t, frame_dt):
     return steps
 
 
-def write_video(path, t, position, world, contacts=(), title='', frame_dt=0.2, fps=10,
-                trail_s=4.0, dpi=72):
+def write_video(path, t, position, world, contacts=(), title='', frame_dt=0.2, fps=10):
     """Write the animation of a flight to ``path`` (.gif, or .mp4 with ffmpeg); return it.
 
     ``t`` (T,) [s], ``position`` (T, N, 3) [m] (rows of NaN, states never received, are
@@ -65,7 +66,7 @@ def write_video(path, t, position, world, contacts=(), title='', frame_dt=0.2, f
     n = position.shape[1]
     contacts = sorted((float(s), [int(i) for i in ids]) for s, ids in contacts)
 
-    fig, ax = plt.subplots(figsize=(6.0, 6.0), dpi=dpi)
+    fig, ax = plt.subplots(figsize=(6.0, 6.0), dpi=DPI)
     for centre, radius in zip(world.obstacle_centres, world.obstacle_radii, strict=True):
         ax.add_patch(plt.Circle(centre[:2], radius, color='0.55', alpha=0.7, lw=0))
     ax.add_patch(plt.Circle(world.goal[:2], world.goal_tolerance, fill=False, ls='--',
@@ -98,7 +99,7 @@ def write_video(path, t, position, world, contacts=(), title='', frame_dt=0.2, f
 
     def draw(k):
         now = t[k]
-        first = np.searchsorted(t, now - trail_s)
+        first = np.searchsorted(t, now - TRAIL_S)
         for i, line in enumerate(trails):
             line.set_data(position[first:k + 1, i, 0], position[first:k + 1, i, 1])
         dots.set_offsets(position[k, :, :2])

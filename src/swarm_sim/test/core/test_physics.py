@@ -254,11 +254,3 @@ def test_downwash_pushes_the_lower_drone_down():
     assert v[0] < -0.01
     assert abs(v[1]) < 1e-9 and abs(v[2]) < 1e-9
 
-
-def test_snapshot_png_headless(tmp_path):
-    obstacles = [Obstacle('sphere', (1.0, 0.0, 0.5), 0.3)]
-    with SwarmPhysics([[0.0, 0.0, 0.5], [0.0, 0.5, 0.5]], obstacles) as sim:
-        out = sim.snapshot_png(tmp_path / 'world.png', width=160, height=90)
-    data = out.read_bytes()
-    assert data[:8] == b'\x89PNG\r\n\x1a\n'
-    assert int.from_bytes(data[16:20], 'big') == 160 and int.from_bytes(data[20:24], 'big') == 90
