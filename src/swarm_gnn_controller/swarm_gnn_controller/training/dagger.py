@@ -233,16 +233,11 @@ def dagger(cfg: DaggerConfig) -> dict:
             return cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (1 + math.cos(math.pi * t))
         return lr_at
 
-    import multiprocessing
-
     from tqdm import tqdm
 
-    if cfg.ray:
-        from swarm_sim.runs.cluster import RayPool
-        pool = RayPool(cfg.ray)
-    else:
-        pool = (multiprocessing.get_context('spawn').Pool(cfg.workers) if cfg.workers > 1
-                else None)
+    from swarm_sim.runs.cluster import worker_pool
+
+    pool = worker_pool(cfg.workers, cfg.ray)
     bar = tqdm(total=(cfg.rounds + 1) * cfg.episodes_per_round, unit='episode',
                desc='dagger', disable=not cfg.progress, file=sys.stderr, dynamic_ncols=True)
     try:

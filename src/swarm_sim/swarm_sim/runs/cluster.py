@@ -64,14 +64,14 @@ def _by_name(fn):
 class RayPool:
     """The part of ``multiprocessing.Pool`` the tools use, on a Ray cluster.
 
-    ``imap``, ``close``, ``join`` and ``with``, so that a tool passes either to the same code.
-    ``address`` is the cluster's ``HOST:PORT`` (``ray start --head`` prints it), ``auto`` (the
-    cluster started on this machine) or a ``ray://`` client address. ``initializer(*initargs)``
-    runs once in each worker process before its first task, as the pool's initializer does.
-    ``runtime_env`` (optional, Ray's own dictionary, e.g. ``working_dir`` or ``py_modules``)
-    ships code to nodes that do not have the workspace. Usage statistics and the dashboard
-    stay off. Raises :class:`ClusterError` when Ray is not installed or the cluster is not
-    reachable.
+    ``imap``, ``imap_unordered``, ``close``, ``join`` and ``with``, so that a tool passes either to
+    the same code. ``address`` is the cluster's ``HOST:PORT`` (``ray start --head`` prints it),
+    ``auto`` (the cluster started on this machine) or a ``ray://`` client address.
+    ``initializer(*initargs)`` runs once in each worker process before its first task, as the
+    pool's initializer does. ``runtime_env`` (optional, Ray's own dictionary, e.g. ``working_dir``
+    or ``py_modules``) ships code to nodes that do not have the workspace. Usage statistics and the
+    dashboard stay off. Raises :class:`ClusterError` when Ray is not installed or the cluster is
+    not reachable.
     """
 
     def __init__(self, address, initializer=None, initargs=(), runtime_env=None):
@@ -111,6 +111,10 @@ class RayPool:
                 if ref is not None:
                     self._ray.cancel(ref)
 
+    def imap_unordered(self, fn, tasks):
+        """:meth:`imap`: the results come in the order of the tasks, which is one order."""
+        return self.imap(fn, tasks)
+
     def close(self):
         """Disconnect from the cluster (it keeps running); the pool cannot be used after."""
         if self._ray.is_initialized():
@@ -124,3 +128,20 @@ class RayPool:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def worker_pool(workers, ray='', initializer=None, initargs=()):
+    """Return the pool that flies a tool's episodes, or None to fly them in this process.
+
+    ``ray`` (an address or ``auto``): a :class:`RayPool` on that cluster; else ``workers`` > 1:
+    a ``multiprocessing`` spawn pool of that many processes; else None. Each worker runs
+    ``initializer(*initargs)`` once. Both pools have ``imap``, ``imap_unordered``, ``close``
+    and ``join``.
+    """
+    if ray:
+        return RayPool(ray, initializer, initargs)
+    if workers > 1:
+        import multiprocessing
+
+        return multiprocessing.get_context('spawn').Pool(workers, initializer, initargs)
+    return None

@@ -248,23 +248,19 @@ def _run_tasks(tasks, args, out_dir, table, keep):
         if args.transport == 'ros':
             for task in todo:
                 record(*table.run_ros(task))
-        elif args.ray and todo:
-            from swarm_sim.runs.cluster import RayPool
+        elif todo:
+            from swarm_sim.runs.cluster import worker_pool
 
-            with RayPool(args.ray, _init_worker, (worker_arg,)) as pool:
-                for row, position in pool.imap(worker, todo):   # in the order of the tasks
-                    record(row, position)
-        elif args.workers > 1 and len(todo) > 1:
-            import multiprocessing
-
-            ctx = multiprocessing.get_context('spawn')
-            with ctx.Pool(args.workers, _init_worker, (worker_arg,)) as pool:
-                for row, position in pool.imap_unordered(worker, todo):
-                    record(row, position)
-        else:
-            _init_worker(worker_arg)
-            for task in todo:
-                record(*worker(task))
+            pool = worker_pool(args.workers if len(todo) > 1 else 1, args.ray, _init_worker,
+                               (worker_arg,))
+            if pool is None:
+                _init_worker(worker_arg)
+                for task in todo:
+                    record(*worker(task))
+            else:
+                with pool:   # on a Ray cluster in the order of the tasks, else as they end
+                    for row, position in pool.imap_unordered(worker, todo):
+                        record(row, position)
         bar.close()
     return done
 
