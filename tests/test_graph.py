@@ -83,6 +83,16 @@ def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, co
     assert composed['episode_reward'] == inproc['episode_reward']
     np.testing.assert_array_equal(process_states['position'], composed_states['position'])
     assert processes['episode_reward'] == composed['episode_reward']
+    # --batched (one policy call and one vectorised PID for the swarm a step) flies the same
+    # episode to float rounding: the same contacts and arrivals, positions within 1 mm.
+    result, batched, batched_states = swarm_up(tmp_path / 'batched', '--controller', controller,
+                                               '--transport', 'inproc', '--batched')
+    assert result.returncode == 0, result.stderr
+    assert batched['batched'] is True and inproc['batched'] is False
+    np.testing.assert_allclose(batched_states['position'], inproc_states['position'], rtol=0,
+                               atol=1e-3)
+    assert (batched['collisions'], batched['drones_at_goal']) == \
+        (inproc['collisions'], inproc['drones_at_goal'])
 
 
 @pytest.mark.parametrize('offset', [0, 1, 2])
@@ -235,6 +245,7 @@ def test_a_node_that_dies_during_start_up_fails_the_run_at_once_naming_it(tmp_pa
     (['--noise', '-0.5'], '--noise -0.5'),
     (['--drones', '100'], '100 drones as one process per node start 302 processes'),
     (['--spec', '/nonexistent/spec.yaml'], '--spec /nonexistent/spec.yaml: cannot read'),
+    (['--batched'], '--batched batches the in-process policy calls: add --transport inproc'),
 ])
 def test_bad_input_is_one_line_and_starts_nothing(tmp_path, args, message):
     out = tmp_path / 'run'

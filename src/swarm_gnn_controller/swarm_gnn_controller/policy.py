@@ -75,10 +75,30 @@ class GnnPolicy:
                      others_std=None):
         others = self.dynamics.features.sender_columns(
             self._tensor(others), None if others_std is None else self._tensor(others_std))
-        return self.dynamics.local_delta(
-            own_t, others,
-            torch.as_tensor(others_mask, dtype=torch.bool, device=self.device),
-            self._world(goal, obstacles, obstacle_radii))
+        mask = torch.as_tensor(others_mask, dtype=torch.bool, device=self.device)
+        if len(own_t) > 1:
+            others, mask = self._within_sensing(own_t, others, mask)
+        return self.dynamics.local_delta(own_t, others, mask,
+                                         self._world(goal, obstacles, obstacle_radii))
+
+    def _within_sensing(self, own_t, others, mask):
+        """Return each drone's others (B, K', C) and mask packed to those it can sense.
+
+        The graph masks every other drone beyond the sensing radius, and a masked edge
+        contributes exactly nothing; for a batch of drones (the in-process runner's one call
+        for the swarm) those rows are dropped first, which for a hundred drones is most of the
+        edges. A margin of 1 cm keeps every row the graph's own float32 distance could still
+        take in. A single drone (the controller node's call) keeps its rows as given.
+        """
+        d = self.dim
+        distance = torch.linalg.vector_norm(others[..., :d] - own_t[:, None, :d], dim=-1)
+        near = mask & (distance < self.dynamics.features.sensing_radius + 0.01)
+        k = max(int(near.sum(dim=1).max()), 1)
+        if k == others.shape[1]:
+            return others, mask
+        order = torch.argsort((~near).to(torch.int8), dim=1, stable=True)[:, :k]
+        packed = torch.gather(others, 1, order[..., None].expand(-1, -1, others.shape[-1]))
+        return packed, torch.gather(near, 1, order)
 
     def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
                 others_std=None):

@@ -136,3 +136,25 @@ def test_uncertainty_input_starts_neutral_then_is_an_input_of_each_neighbour(tmp
     again = GnnPolicy.from_checkpoint(tmp_path / 'u.pt')
     assert load_checkpoint(tmp_path / 'u.pt').dynamics.features.uncertainty
     np.testing.assert_allclose(again.command(*views, others_std=std), unsure, atol=1e-6)
+
+
+def test_a_batched_flight_flies_as_the_per_drone_one_to_float_rounding():
+    """The in-process runner with one GNN call per tick for every drone (LoopParams.batched)
+    against one call per drone, as the controller nodes make them. A batched matrix product
+    sums in another order than single ones (MKL's kernels depend on the batch), so a command
+    differs by a few float32 ulps (measured up to 1.8e-7 m/s on these flights); in 3 s of
+    closed loop that stays far below a millimetre and a metric."""
+    from swarm_sim.core.episode import fly, LoopParams
+    from swarm_sim.core.procedural import generate_scenario
+    from swarm_sim.core.safety import SafetyParams
+    from swarm_sim.core.spec import noisy_spec
+
+    policy = GnnPolicy.from_checkpoint('gnn_robust')
+    scenario = generate_scenario(1300).replace(duration_s=3.0)
+    spec = noisy_spec(0.8, 'cv', SafetyParams())
+    one = fly(scenario, policy, spec)
+    batched = fly(scenario, policy, spec, loop=LoopParams(batched=True))
+    np.testing.assert_allclose(batched.position, one.position, rtol=0, atol=1e-4)
+    assert batched.metrics['collisions'] == one.metrics['collisions']
+    assert batched.metrics['drones_at_goal'] == one.metrics['drones_at_goal']
+    assert abs(batched.metrics['episode_reward'] - one.metrics['episode_reward']) < 1e-3

@@ -80,6 +80,8 @@ class DaggerConfig:
     lr_final: float = 3e-5     # cosine from lr to lr_final over all rounds
     grad_clip: float = 1.0
     workers: int = 2           # processes flying episodes
+    batched: bool = False      # one learner call per tick for every drone (faster; equal to the
+    #                            per-drone calls to float rounding: swarm_sim.core.pipeline)
     ray: str = ''              # or a Ray cluster flying them: its HOST:PORT or auto ('': none)
     threads: int = 2           # torch threads for training
     device: str = 'cpu'
@@ -347,6 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="label with the expert's command after the safety shield, so the "
                         'learner learns to keep its margins')
     p.add_argument('--workers', type=int, default=None, help='processes flying episodes')
+    p.add_argument('--batched', action='store_true', default=None,
+                   help='one learner call per tick for every drone of an episode (faster; '
+                        'equal to the per-drone calls to float rounding)')
     p.add_argument('--ray', metavar='ADDRESS', default=None,
                    help='fly the episodes on this running Ray cluster instead of --workers '
                         'processes: HOST:PORT of its head (ray start --head prints it) or auto '

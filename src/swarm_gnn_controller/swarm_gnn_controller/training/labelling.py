@@ -125,7 +125,7 @@ def fly_and_label(task):
     torch.set_num_threads(1)
     from boids_expert.policy import make_policy
     from swarm_gnn_controller.policy import GnnPolicy
-    from swarm_sim.core.episode import fly
+    from swarm_sim.core.episode import fly, LoopParams
     from swarm_sim.core.procedural import generate_scenario
     from swarm_sim.core.safety import SafetyParams
 
@@ -139,7 +139,7 @@ def fly_and_label(task):
         scenario = scenario.replace(duration_s=cfg.duration_s)
     policy = LabellingPolicy(cache['learner'], expert_at(cache['expert'], sigma, cfg),
                              SafetyParams() if cfg.label_shield else None)
-    result = fly(scenario, policy, cfg.episode_spec(sigma))
+    result = fly(scenario, policy, cfg.episode_spec(sigma), loop=LoopParams(batched=cfg.batched))
     m = result.metrics
     stats = {'seed': seed, 'sigma': sigma, 'n_drones': scenario.n_drones,
              'n_obstacles': len(scenario.obstacles), 'collisions': m['collisions'],

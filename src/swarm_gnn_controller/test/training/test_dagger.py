@@ -173,3 +173,26 @@ def test_shielded_labels_keep_the_shields_margin():
     expected = shield(label_bare, 0, view, SafetyParams())
     np.testing.assert_allclose(label_shielded, expected, rtol=1e-6)
     assert label_shielded[0] < label_bare[0]   # less closing speed towards the neighbour
+
+
+def test_a_batched_labelling_flight_keeps_every_drones_samples_in_order():
+    """DAgger with ``batched``: one learner and one expert call per tick for the swarm; the
+    samples are the per-drone flight's, drone by drone, to float rounding."""
+    from swarm_sim.core.episode import fly, LoopParams
+    from swarm_sim.core.procedural import generate_scenario
+    from swarm_sim.core.safety import SafetyParams
+    from swarm_sim.core.spec import noisy_spec
+
+    scenario = generate_scenario(2_000_001).replace(duration_s=2.0)
+    spec = noisy_spec(0.4, 'cv', SafetyParams())
+    flights = []
+    for batched in (False, True):
+        policy = labelling.LabellingPolicy(GnnPolicy.from_checkpoint('gnn_robust'),
+                                           make_policy('general_fast'))
+        fly(scenario, policy, spec, loop=LoopParams(batched=batched))
+        flights.append(policy.samples)
+    one, batch = flights
+    assert len(batch) == len(one) == scenario.n_drones * round(2.0 * scenario.ctrl_hz)
+    for a, b in zip(one, batch, strict=True):
+        for part_a, part_b in zip(a, b, strict=True):   # own, others, ..., label, command
+            np.testing.assert_allclose(part_b, part_a, rtol=0, atol=1e-3)

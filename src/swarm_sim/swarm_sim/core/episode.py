@@ -17,8 +17,8 @@ import numpy as np
 from swarm_sim.core.guards import SetpointGuard
 from swarm_sim.core.noise import NoiseChannel, Observation
 from swarm_sim.core.physics import DRONE_DRONE, SwarmPhysics
-from swarm_sim.core.pid import DronePid
-from swarm_sim.core.pipeline import DronePipeline
+from swarm_sim.core.pid import DronePid, VelocityPid
+from swarm_sim.core.pipeline import DronePipeline, step_batch
 from swarm_sim.core.reward import EpisodeMetrics, RewardParams
 from swarm_sim.core.world import world_arrays
 
@@ -30,6 +30,10 @@ class LoopParams:
     ctrl_max_speed: float = 1.5      # [m/s] controller node's max_speed
     pid_max_speed: float = 2.0       # [m/s] PID node's max_speed
     setpoint_timeout_s: float = 0.5  # [s] PID node's setpoint_timeout_s
+    #: One policy call for all drones per controller tick (pipeline.step_batch) and one
+    #: vectorised PID (pid.VelocityPid) per PID step, instead of one of each per drone as the
+    #: nodes make them: several times faster, equal to the per-drone loop to float rounding.
+    batched: bool = False
 
 
 @dataclass
@@ -78,7 +82,8 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
                                loop.ctrl_max_speed, filter_motion=perception.filter_motion)
                  for i in ids]
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
-    pids = [DronePid(pid_hz=sc.pid_hz) for _ in ids]
+    pids = (VelocityPid(n, pid_hz=sc.pid_hz) if loop.batched else
+            [DronePid(pid_hz=sc.pid_hz) for _ in ids])
     metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,
                              world.obstacle_centres, world.obstacle_radii)
     reward_every = max(1, round(sc.pid_hz / reward.reward_hz))
@@ -96,23 +101,31 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
                 # Handed to a labelling policy's see_truth; the flight does not depend on it.
                 truth = Observation(state.position, state.velocity, world.goal,
                                     world.obstacle_centres)
-                for i in ids:
-                    obs = channels[i].observe(ids, state.position, state.velocity, world.goal,
-                                              world.obstacle_centres)
-                    if i in dead_controllers:
-                        continue
-                    own = np.array([state.position[i, 0], state.position[i, 1],
-                                    state.velocity[i, 0], state.velocity[i, 1]])
-                    v = pipelines[i].step(k / sc.pid_hz, own, ids, obs, world.obstacle_radii,
-                                          truth=truth)
+                # Every relay observes (its noise stream advances) even for a dead controller.
+                seen = [channels[i].observe(ids, state.position, state.velocity, world.goal,
+                                            world.obstacle_centres) for i in ids]
+                flying = [i for i in ids if i not in dead_controllers]
+                owns = np.c_[state.position[:, :2], state.velocity[:, :2]]
+                if loop.batched and flying:
+                    commands = step_batch([pipelines[i] for i in flying], k / sc.pid_hz,
+                                          owns[flying], ids, [seen[i] for i in flying],
+                                          world.obstacle_radii, truth=truth)
+                else:
+                    commands = [pipelines[i].step(k / sc.pid_hz, owns[i], ids, seen[i],
+                                                  world.obstacle_radii, truth=truth)
+                                for i in flying]
+                for i, v in zip(flying, commands, strict=True):
                     guards[i].set(t_ns, v)
-            rpm = np.empty((n, 4))
-            position, quaternion, velocity = (a.tolist() for a in (
-                state.position, state.quaternion, state.velocity))
-            for i in ids:   # one drone at a time, as the PID nodes do
-                target = guards[i].target(t_ns, state.position[i, :2])
-                rpm[i] = pids[i].compute(position[i], quaternion[i], velocity[i], target,
-                                         sc.altitude)
+            targets = [guards[i].target(t_ns, state.position[i, :2]) for i in ids]
+            if loop.batched:
+                rpm = pids.compute(state, np.array(targets), sc.altitude)
+            else:
+                rpm = np.empty((n, 4))
+                position, quaternion, velocity = (a.tolist() for a in (
+                    state.position, state.quaternion, state.velocity))
+                for i in ids:   # one drone at a time, as the PID nodes do
+                    rpm[i] = pids[i].compute(position[i], quaternion[i], velocity[i],
+                                             targets[i], sc.altitude)
             for event in physics.step(rpm, sc.physics_steps_per_pid):
                 contacts.append(event)
                 other = event.b if event.kind == DRONE_DRONE else None

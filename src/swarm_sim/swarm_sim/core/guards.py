@@ -22,7 +22,7 @@ def clip_speed(velocity, max_speed):
     A non-finite velocity becomes zero.
     """
     velocity = np.asarray(velocity, dtype=float)
-    if not np.all(np.isfinite(velocity)):
+    if not all(map(math.isfinite, velocity.tolist())):   # np.isfinite: 10x the time
         return np.zeros(2)
     speed = math.hypot(velocity[0], velocity[1])
     if max_speed > 0 and speed > max_speed:

@@ -139,3 +139,34 @@ class DronePipeline:
         if self._see_truth is not None and truth is not None:
             self._see_truth(**self.truth_inputs(own, ids, truth, obstacle_radii))
         return self.guard(self.policy.command(**inputs)[0])
+
+
+def stack_inputs(rows):
+    """Return one batch of policy inputs from several drones' (each a batch of one).
+
+    Every row must have the same keys and shapes past the batch axis: drones that see the same
+    number of others and obstacles (the in-process runner's, where every drone sees the swarm).
+    """
+    return {key: np.concatenate([row[key] for row in rows]) for key in rows[0]}
+
+
+def step_batch(pipelines, t_s, owns, ids, observations, obstacle_radii, truth=None):
+    """Return the commands (B, 2) [m/s] of B drones' pipelines in one call of their policy.
+
+    ``pipelines`` share one policy; ``owns`` (B, 4) and ``observations`` (B Observations) are
+    each drone's own state and relay view of the swarm ``ids``, ``truth`` as for
+    :meth:`DronePipeline.step`. Each drone is filtered, shielded and clipped by its own pipeline
+    as in :meth:`DronePipeline.step`; only the policy sees the B views at once (one forward
+    pass of a network instead of B). A batched matrix product sums in another order than B
+    single ones, so a command can differ from :meth:`DronePipeline.step`'s in the last bits
+    (the tests bound it); each drone still sees only its own view.
+    """
+    policy = pipelines[0].policy
+    inputs = stack_inputs([p.perceive(t_s, own, ids, o, obstacle_radii)
+                           for p, own, o in zip(pipelines, owns, observations, strict=True)])
+    see_truth = getattr(policy, 'see_truth', None)
+    if see_truth is not None and truth is not None:
+        see_truth(**stack_inputs([p.truth_inputs(own, ids, truth, obstacle_radii)
+                                  for p, own in zip(pipelines, owns, strict=True)]))
+    commands = policy.command(**inputs)
+    return np.array([p.guard(c) for p, c in zip(pipelines, commands, strict=True)])

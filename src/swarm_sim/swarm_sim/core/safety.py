@@ -240,15 +240,27 @@ def shield(velocity, drone_id, view, params):
 
 
 def _project(v, normal, bound):
-    """Alternating projections of ``v`` onto the half planes ``v . normal[k] <= bound[k]``."""
+    """Alternating projections of ``v`` onto the half planes ``v . normal[k] <= bound[k]``.
+
+    Each sweep visits the half planes in order and projects onto each one ``v`` violates. The
+    rows up to the next violated one are checked at once (the same products, written out as
+    ``v[0] n[0] + v[1] n[1]``, which is what ``v @ n`` computes for two components), so a
+    sweep costs one NumPy pass per projection instead of a Python step per neighbour.
+    """
     v = v.copy()
+    nx, ny = normal[:, 0], normal[:, 1]
     for _ in range(SWEEPS):
         moved = False
-        for n, b in zip(normal, bound, strict=True):
-            excess = v @ n - b
-            if excess > 1e-12:
-                v -= excess * n
-                moved = True
+        start = 0
+        while start < len(bound):
+            excess = v[0] * nx[start:] + v[1] * ny[start:] - bound[start:]
+            hits = np.flatnonzero(excess > 1e-12)
+            if not len(hits):
+                break
+            k = start + hits[0]
+            v -= excess[hits[0]] * normal[k]
+            moved = True
+            start = k + 1
         if not moved:
             break
     return v

@@ -29,9 +29,10 @@ from swarm_sim.tools.swarm_up_ros import run_ros
 
 def run_inproc(args, scenario, model, policy, reward):
     """Fly the episode with the in-process runner; return (summary, t, position, velocity)."""
-    from swarm_sim.core.episode import fly
+    from swarm_sim.core.episode import fly, LoopParams
 
-    result = fly(scenario, policy, args.episode, reward=reward)
+    result = fly(scenario, policy, args.episode, reward=reward,
+                 loop=LoopParams(batched=args.batched))
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,

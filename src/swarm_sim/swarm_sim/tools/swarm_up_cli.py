@@ -112,6 +112,11 @@ def build_parser():
     parser.add_argument('--transport', choices=('ros', 'inproc'), default=None,
                         help='ros: the ROS 2 graph (default); inproc: the same cores without '
                              'ROS')
+    parser.add_argument('--batched', action='store_true',
+                        help='with --transport inproc: one policy call for every drone per tick '
+                             'instead of one per drone as the controller nodes do (several '
+                             'times faster for the GNN; equal to the per-drone commands to float '
+                             "rounding, so the trajectories can part from the ROS graph's)")
     parser.add_argument('--compose', action='store_true',
                         help='compose every node in this process instead of a process per node')
     parser.add_argument('--record', action='store_true',
@@ -248,6 +253,9 @@ def _check_args(args):
     if args.startup_timeout is not None and not args.startup_timeout > 0:
         raise UsageError(f'--startup-timeout {args.startup_timeout}: give a positive number of '
                          'seconds')
+    if args.batched and episode.transport != 'inproc':
+        raise UsageError('--batched batches the in-process policy calls: add --transport inproc '
+                         '(on the ROS graph each controller node calls its own)')
     for flag, given in (('--record', args.record), ('--markers', args.markers),
                         ('--foxglove', args.foxglove is not None)):
         if given and episode.transport == 'inproc':
@@ -344,6 +352,7 @@ def _summary_base(args, scenario, model, transport):
         'n_drones': scenario.n_drones, 'controller': episode.controller, 'model': model,
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
+        'batched': bool(args.batched) if transport == 'inproc' else None,
         'noise': asdict(episode.noise), 'filter_sigma': episode.perception.filter_sigma,
         'filter_motion': episode.perception.filter_motion,
         'shield': episode.shielded,

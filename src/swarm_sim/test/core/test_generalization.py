@@ -155,7 +155,7 @@ def test_generalization_writes_resumes_and_refuses_bad_input(tmp_path, capsys):
 
     empty = tmp_path / 'none'
     for bad in (['--episodes', '0'], ['--offset', '-1'], ['--sigma', '-1'],
-                ['--controllers', 'gnn_no_such_model']):
+                ['--controllers', 'gnn_no_such_model'], ['--batched', '--transport', 'ros']):
         assert experiment.main(['generalization', '--output', str(empty), '--quiet',
                                 *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()

@@ -6,7 +6,7 @@ import pytest
 from swarm_sim.core.guards import clip_speed
 from swarm_sim.core.noise import Observation
 from swarm_sim.core.perception import ObservationFilter
-from swarm_sim.core.pipeline import DronePipeline, policy_inputs
+from swarm_sim.core.pipeline import DronePipeline, policy_inputs, step_batch
 from swarm_sim.core.policy import Policy, uses_uncertainty
 from swarm_sim.core.safety import SafetyParams, shield
 from swarm_sim.core.view import DroneView
@@ -129,3 +129,19 @@ def test_guard_before_any_observation_is_an_error_and_reset_forgets_the_tracks()
     pipe.reset()
     np.testing.assert_array_equal(
         pipe.step(0.0, OWN, IDS, observed(position, velocity), RADII), first)
+
+
+def test_a_batch_of_pipelines_commands_what_each_pipeline_commands():
+    """step_batch: each drone filtered, shielded and clipped by its own pipeline, the policy
+    called once for all; a policy that computes row by row gives the same bits."""
+    rng = np.random.default_rng(10)
+    shared = TowardGoal()
+    batch = [DronePipeline(i, shared, 0.2, SafetyParams(distance=0.25)) for i in IDS]
+    single = [DronePipeline(i, TowardGoal(), 0.2, SafetyParams(distance=0.25)) for i in IDS]
+    for tick in range(4):
+        owns = np.c_[rng.normal(0, 1, (3, 2)), rng.normal(0, 0.3, (3, 2))]
+        seen = [observed(*swarm(rng)) for _ in IDS]
+        got = step_batch(batch, 0.2 * tick, owns, IDS, seen, RADII)
+        want = [p.step(0.2 * tick, owns[i], IDS, seen[i], RADII) for i, p in enumerate(single)]
+        np.testing.assert_array_equal(got, want)
+    assert len(shared.calls) == 4 and shared.calls[0]['goal'].shape == (3, 2)   # one a tick

@@ -206,3 +206,32 @@ def test_with_the_chance_constraint_a_drone_stops_at_its_margin_and_follows_at_t
     out = shielded([2.0, 0.0], [[margin - 0.1, 0.0]], std, params=params,
                    others_velocity=[[1.0, 0.0]], velocity_std=[0.4])
     assert out[0] == pytest.approx(1.0)
+
+
+def test_the_projection_is_the_one_half_plane_at_a_time_sweep_bit_for_bit():
+    """safety._project checks the rows up to the next violated one at once; the result is the
+    plain sweep's (each half plane in turn, ``v @ n``), to the last bit."""
+    from swarm_sim.core.safety import _project, SWEEPS
+
+    def one_at_a_time(v, normal, bound):
+        v = v.copy()
+        for _ in range(SWEEPS):
+            moved = False
+            for n, b in zip(normal, bound, strict=True):
+                excess = v @ n - b
+                if excess > 1e-12:
+                    v -= excess * n
+                    moved = True
+            if not moved:
+                break
+        return v
+
+    rng = np.random.default_rng(11)
+    for k in (0, 1, 3, 20, 99):
+        for _ in range(200):
+            normal = rng.normal(0.0, 1.0, (k, 2))
+            normal /= np.linalg.norm(normal, axis=1, keepdims=True).clip(1e-9)
+            bound = rng.uniform(-0.5, 1.5, k)
+            v = rng.normal(0.0, 1.5, 2)
+            np.testing.assert_array_equal(_project(v, normal, bound),
+                                          one_at_a_time(v, normal, bound))

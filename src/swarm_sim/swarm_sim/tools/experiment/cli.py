@@ -100,6 +100,11 @@ def build_parser():
                               '--workers processes: HOST:PORT of its head (ray start --head '
                               'prints it) or auto (the one started on this machine); see '
                               'docs/cluster.md')
+    running.add_argument('--batched', action='store_true',
+                         help='inproc: one policy call for every drone of a trial per tick '
+                              'instead of one per drone as on the ROS graph (several times '
+                              'faster for the GNN; its commands equal the per-drone ones to '
+                              'float rounding, so trajectories can part in the last digits)')
     running.add_argument('--quiet', action='store_true', help='no progress bar')
     sweep = sub.add_parser('noise-sweep', parents=[common, running], help='thesis Figure 4.3',
                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -169,7 +174,11 @@ def _check_controllers(controllers):
             raise ValueError(f'controller {controller} ({model}): {error}') from None
 
 
-def _check_ray(args):
+def _check_running(args):
+    """Check the options of how the episodes fly (--transport, --ray, --batched)."""
+    if args.batched and args.transport == 'ros':
+        raise ValueError('--batched batches the policy calls of inproc episodes; on --transport '
+                         'ros every controller node calls its own (drop one of them)')
     if args.ray is None:
         return
     if not args.ray.strip():
@@ -180,7 +189,7 @@ def _check_ray(args):
 
 
 def _validate(args):
-    _check_ray(args)
+    _check_running(args)
     if args.trials < 1:
         raise ValueError(f'--trials {args.trials}: give at least 1')
     if args.workers < 1:
@@ -202,7 +211,7 @@ def _validate_generalization(args):
     from swarm_sim.core.procedural import SEED_RANGES
 
     size = SEED_RANGES[args.seeds][1]
-    _check_ray(args)
+    _check_running(args)
     if args.episodes < 1:
         raise ValueError(f'--episodes {args.episodes}: give at least 1')
     if not 0 <= args.offset < size:
@@ -233,8 +242,11 @@ def _prepare_output(args, fields, **identity):
     """
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
+    # --batched is part of what an experiment is (its rows differ in the last digits); off,
+    # it is left out, so folders from before the option resume.
     _experiment_identity(out_dir, {**{k: v for k, v in vars(args).items()
-                                      if k not in _NOT_IDENTITY}, **identity})
+                                      if k not in _NOT_IDENTITY
+                                      and not (k == 'batched' and not v)}, **identity})
     csv_path = out_dir / 'trials.csv'
     _upgrade_columns(csv_path, _read_done(csv_path), fields)
     return out_dir

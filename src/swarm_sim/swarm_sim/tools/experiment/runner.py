@@ -76,11 +76,14 @@ class Table:
 _WORKER = {}   # per worker process: the scenario file (if any) and the policies loaded so far
 
 
-def _init_worker(scenario_file=None):
+def _init_worker(scenario_file=None, batched=False):
     import torch
+
+    from swarm_sim.core.episode import LoopParams
 
     torch.set_num_threads(1)
     _WORKER['scenario_file'] = scenario_file
+    _WORKER['loop'] = LoopParams(batched=batched)
     _WORKER['policies'] = {}
 
 
@@ -93,7 +96,7 @@ def _fly_inproc(task, scenario):
     key = (spec.controller, task.model)
     if key not in _WORKER['policies']:
         _WORKER['policies'][key] = policy_factory(spec.controller)(task.model)
-    result = fly(scenario, _WORKER['policies'][key], spec)
+    result = fly(scenario, _WORKER['policies'][key], spec, loop=_WORKER['loop'])
     return {**result.metrics, 'wall_time_s': result.wall_time_s}, result.position
 
 
@@ -229,7 +232,7 @@ def _run_tasks(tasks, args, out_dir, table, keep):
     done = _read_done(csv_path)
     finished = {table.key(r) for r in done}
     todo = [t for t in tasks if table.task_key(t) not in finished]
-    worker, worker_arg = table.worker, table.worker_arg
+    worker, initargs = table.worker, (table.worker_arg, bool(getattr(args, 'batched', False)))
     new_file = not csv_path.exists()
     with csv_path.open('a', newline='') as stream:
         writer = csv.DictWriter(stream, fieldnames=table.fields)
@@ -252,9 +255,9 @@ def _run_tasks(tasks, args, out_dir, table, keep):
             from swarm_sim.runs.cluster import worker_pool
 
             pool = worker_pool(args.workers if len(todo) > 1 else 1, args.ray, _init_worker,
-                               (worker_arg,))
+                               initargs)
             if pool is None:
-                _init_worker(worker_arg)
+                _init_worker(*initargs)
                 for task in todo:
                     record(*worker(task))
             else:
