@@ -89,6 +89,7 @@ def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, co
                                                '--transport', 'inproc', '--batched')
     assert result.returncode == 0, result.stderr
     assert batched['batched'] is True and inproc['batched'] is False
+    assert inproc['goal_tolerance_m'] == 0.75 and inproc['goal_tolerance_auto'] is True
     np.testing.assert_allclose(batched_states['position'], inproc_states['position'], rtol=0,
                                atol=1e-3)
     assert (batched['collisions'], batched['drones_at_goal']) == \

@@ -20,9 +20,11 @@ start_positions:
 # Flight altitude [m]: drones start hovering here and the PID holds it.
 altitude: 0.5
 
-# Goal [x, y] [m] and the radius [m] within which a drone counts as arrived.
+# Goal [x, y] [m] and the radius [m] within which a drone counts as arrived; auto: the
+# thesis's 0.75 m for up to 5 drones, beyond (--drones N) 0.75 sqrt(N / 5), the radius N drones
+# fill at five drones' density (20 drones: 1.5 m). A number keeps that radius for any N.
 goal: [3.0, 3.0]
-goal_tolerance: 0.75
+goal_tolerance: auto
 
 # Static obstacles.  shape: sphere | cylinder; centre: [x, y] or [x, y, z] [m]; radius [m];
 # height [m] for cylinders only.  The sphere's centre is at the flight altitude, so it blocks

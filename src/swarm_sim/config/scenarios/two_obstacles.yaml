@@ -11,9 +11,9 @@ n_drones: 3
 # Flight altitude [m].
 altitude: 0.6
 
-# Goal [x, y] [m] and arrival radius [m].
+# Goal [x, y] [m] and arrival radius [m] (auto: 0.75 m up to 5 drones, 0.75 sqrt(N / 5) beyond).
 goal: [3.5, 0.5]
-goal_tolerance: 0.75
+goal_tolerance: auto
 
 # A sphere at flight altitude (its z is taken from `altitude` when only [x, y] is given) and
 # a 1.5 m high pillar standing on the ground (z defaults to height / 2).

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from swarm_sim.core.scenario import Obstacle, Scenario
+from swarm_sim.core.scenario import Obstacle, packing_tolerance, Scenario
 
 
 #: First seed and size of each range of scenario seeds (see the module docstring).
@@ -57,8 +57,8 @@ _TRIES = 200
 
 
 def goal_tolerance(n_drones: int) -> float:
-    """Return the arrival radius [m] for N drones: 0.75 m, or 0.75 sqrt(N / 5) beyond N = 5."""
-    return 0.75 * math.sqrt(max(n_drones, 5) / 5.0)
+    """Return the arrival radius [m] for N drones (``scenario.packing_tolerance``)."""
+    return packing_tolerance(n_drones)
 
 
 def seed_range(name: str, count: int, offset: int = 0) -> list:

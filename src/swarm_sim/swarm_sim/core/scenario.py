@@ -12,7 +12,9 @@ name                          free text
 n_drones                      1 .. ``MAX_DRONES`` (100); defaults to len(start_positions)
 start_positions               list of [x, y] [m]; default ``default_start_positions(n_drones)``
 altitude                      flight (and start) altitude [m]
-goal, goal_tolerance          [x, y] [m]; radius [m] within which a drone counts as arrived
+goal, goal_tolerance          [x, y] [m]; radius [m] within which a drone counts as arrived,
+                              or ``auto``: :func:`packing_tolerance` of n_drones (0.75 m up to
+                              5 drones, 0.75 sqrt(N / 5) beyond), rescaled with ``--drones N``
 obstacles                     list of {shape: sphere | cylinder, centre: [x, y] or [x, y, z],
                               radius, height (cylinders only)} [m]; a sphere without z sits at
                               the flight altitude, a cylinder without z stands on the ground
@@ -109,6 +111,15 @@ class PhysicsOptions:
         return self.drag or self.ground_effect or self.downwash
 
 
+def packing_tolerance(n_drones: int) -> float:
+    """Return the arrival radius [m] that N drones can fill: 0.75 m up to 5, then 0.75 sqrt(N/5).
+
+    The thesis's 0.75 m holds five drones; beyond, the radius keeps their area per drone
+    (0.353 m^2), so that a swarm that gathers can count as arrived.
+    """
+    return 0.75 * math.sqrt(max(int(n_drones), 5) / 5.0)
+
+
 _DEFAULT_ARENA = ((-6.0, 6.0), (-6.0, 6.0), (0.0, 3.0))
 
 
@@ -121,7 +132,7 @@ class Scenario:
     start_positions: tuple[tuple[float, float], ...] = ()  # (N, 2) [m]; () -> default layout
     altitude: float = 0.5  # [m]
     goal: tuple[float, float] = (3.0, 3.0)  # [m]
-    goal_tolerance: float = 0.75  # [m]
+    goal_tolerance: float = 0.75  # [m]; with goal_tolerance_auto, packing_tolerance(n_drones)
     obstacles: tuple[Obstacle, ...] = ()
     arena: tuple[tuple[float, float], ...] = _DEFAULT_ARENA  # ((x0, x1), (y0, y1), (z0, z1)) [m]
     physics_hz: int = 240
@@ -132,12 +143,16 @@ class Scenario:
     seed: int = 0
     duration_s: float = 12.0  # [s] sim time
     physics: PhysicsOptions = field(default_factory=PhysicsOptions)
+    #: ``goal_tolerance: auto`` in YAML: the tolerance follows the drone count (replace, too)
+    goal_tolerance_auto: bool = False
 
     max_drones = MAX_DRONES
 
     def __post_init__(self):
         if not self.start_positions:
             object.__setattr__(self, 'start_positions', default_start_positions(self.n_drones))
+        if self.goal_tolerance_auto and isinstance(self.n_drones, (int, np.integer)):
+            object.__setattr__(self, 'goal_tolerance', packing_tolerance(self.n_drones))
         _validate(self)
 
     @classmethod
@@ -151,7 +166,7 @@ class Scenario:
             'name': self.name, 'n_drones': self.n_drones,
             'start_positions': [list(p) for p in self.start_positions],
             'altitude': self.altitude, 'goal': list(self.goal),
-            'goal_tolerance': self.goal_tolerance,
+            'goal_tolerance': 'auto' if self.goal_tolerance_auto else self.goal_tolerance,
             'obstacles': [o.to_dict() for o in self.obstacles],
             'arena': {k: list(v) for k, v in zip('xyz', self.arena, strict=True)},
             'physics_hz': self.physics_hz, 'pid_hz': self.pid_hz, 'ctrl_hz': self.ctrl_hz,
@@ -245,7 +260,7 @@ def _apply_overrides(data: dict[str, Any], changes: Mapping[str, Any]) -> dict[s
     return data
 
 
-_TOP_KEYS = tuple(f.name for f in fields(Scenario))
+_TOP_KEYS = tuple(f.name for f in fields(Scenario) if f.name != 'goal_tolerance_auto')
 _OBSTACLE_KEYS = ('shape', 'centre', 'radius', 'height')
 _ARENA_KEYS = ('x', 'y', 'z')
 _PHYSICS_KEYS = tuple(f.name for f in fields(PhysicsOptions))
@@ -305,6 +320,12 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
     kw: dict[str, Any] = {}
     if 'name' in data or name is not None:
         kw['name'] = str(data.get('name', name))
+    if data.get('goal_tolerance') == 'auto':
+        data = {k: v for k, v in data.items() if k != 'goal_tolerance'}
+        kw['goal_tolerance_auto'] = True
+    elif isinstance(data.get('goal_tolerance'), str):
+        raise ValueError(f"goal_tolerance: must be a radius [m] or auto, got "
+                         f"{_show(data['goal_tolerance'])}")
     for key in ('altitude', 'goal_tolerance', 'lockstep_timeout_s', 'duration_s'):
         if key in data:
             kw[key] = _number(data[key], key)
@@ -396,6 +417,9 @@ def _validate(s: Scenario) -> None:
                              'e.g. 40, 50, 100, 200, 250')
     if s.clock not in CLOCK_MODES:
         raise ValueError(f'clock: must be one of {", ".join(CLOCK_MODES)}, got {_show(s.clock)}')
+    if not isinstance(s.goal_tolerance_auto, bool):
+        raise ValueError(f'goal_tolerance_auto: must be true or false, got '
+                         f'{_show(s.goal_tolerance_auto)}')
     for key in ('lockstep_timeout_s', 'duration_s', 'goal_tolerance'):
         if not getattr(s, key) > 0:
             raise ValueError(f'{key}: must be > 0, got {getattr(s, key)}')

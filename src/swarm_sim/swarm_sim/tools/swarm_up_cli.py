@@ -357,6 +357,9 @@ def _summary_base(args, scenario, model, transport):
         'filter_motion': episode.perception.filter_motion,
         'shield': episode.shielded,
         'scenario': scenario.name,
+        # the radius drones_at_goal counts within; auto: packing_tolerance(n_drones)
+        'goal_tolerance_m': scenario.goal_tolerance,
+        'goal_tolerance_auto': scenario.goal_tolerance_auto,
     }
 
 
@@ -374,7 +377,9 @@ def report(args, scenario, model, summary, t, position, velocity, failure=None):
     distances = summary['final_goal_distance_m']
     print(json.dumps({k: summary[k] for k in (
         'drones_at_goal', 'collisions', 'episode_reward', 'real_time_factor', 'late_inputs')}))
-    print(f'{summary["drones_at_goal"]}/{scenario.n_drones} drones at the goal '
+    tolerance = (f'within {scenario.goal_tolerance:.2f} m'
+                 + (' (auto for this many drones)' if scenario.goal_tolerance_auto else ''))
+    print(f'{summary["drones_at_goal"]}/{scenario.n_drones} drones at the goal {tolerance} '
           f'(max distance {max(distances):.2f} m), {summary["collisions"]} collisions, reward '
           f'{summary["episode_reward"]:.1f}, {summary["real_time_factor"]:.1f}x real time; '
           f'run folder {files["summary"].parent} (plot: {files["plot"]}'

@@ -77,6 +77,22 @@ def test_drone_count_override_uses_the_default_layout():
     assert same.start_positions == load_scenario(DEPLOYMENT).start_positions
 
 
+def test_an_auto_goal_tolerance_is_what_the_drone_count_can_fill():
+    """``goal_tolerance: auto`` (the shipped scenarios): 0.75 m up to 5 drones, beyond the
+    radius N drones fill at five drones' density, rescaled with the count; a number stays."""
+    assert load_scenario(DEPLOYMENT).goal_tolerance == 0.75
+    twenty = load_scenario(DEPLOYMENT, n_drones=20)
+    assert twenty.goal_tolerance_auto and twenty.goal_tolerance == pytest.approx(1.5)
+    assert load_scenario(DEPLOYMENT, n_drones=3).goal_tolerance == 0.75
+    assert twenty.replace(n_drones=45, start_positions=()).goal_tolerance == pytest.approx(2.25)
+    assert twenty.to_dict()['goal_tolerance'] == 'auto'
+    assert Scenario.from_dict(twenty.to_dict()) == twenty
+    assert load_scenario(DEPLOYMENT, n_drones=20, goal_tolerance=0.75).goal_tolerance == 0.75
+    with pytest.raises(ValueError, match="goal_tolerance: must be a radius .m. or auto, got "
+                                         "'autoo'"):
+        load_scenario(DEPLOYMENT, goal_tolerance='autoo')
+
+
 def test_dotted_overrides():
     s = load_scenario(DEPLOYMENT, {'physics.drag': True, 'seed': 7}, clock='realtime')
     assert s.physics.drag and not s.physics.downwash and s.seed == 7 and s.clock == 'realtime'
