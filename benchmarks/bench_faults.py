@@ -84,11 +84,10 @@ def summarise(fault, rows):
     if fault == 'simulator':
         out['notice_s'] = spread([t for r in rows for t in r['notice_s'].values()])
     if fault == 'flood':
-        # The test's bound: the flooded PID's late steps against 5x the unflooded drones' + 1 %.
+        # The test's bound (tests/test_faults.py): the flooded PID late on at most 60 % of the
+        # steps.
         out['flooded_late_over_bound'] = spread([
-            r['late_inputs_per_drone'][0]
-            / (5 * (max(r['late_inputs_per_drone'][2:]) + 0.01 * r['sim_time_s'] * ff.PID_HZ))
-            for r in rows])
+            r['late_inputs_per_drone'][0] / (0.6 * r['sim_time_s'] * ff.PID_HZ) for r in rows])
     return out
 
 

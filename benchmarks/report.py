@@ -1,6 +1,13 @@
-"""Combine the JSON files of one ``scripts/bench`` run into results.json and a markdown table."""
+"""Combine the JSON files of one ``scripts/bench`` run into results.json and a markdown table.
+
+``results.json`` records which default GNN checkpoint the run flew (its name and SHA-256);
+``--check`` exits 1, with one line, when the shipped default is another checkpoint than the
+one the tables were measured with, so stale tables cannot stand (``./scripts/bench --check``;
+``./scripts/bench`` runs it after writing them).
+"""
 
 import argparse
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -24,6 +31,28 @@ def _cpu_model():
     return platform.processor() or 'unknown CPU'
 
 
+def default_model():
+    """Return ``{'name', 'sha256'}`` of the default GNN checkpoint installed now."""
+    from swarm_gnn_controller import CONTROLLER
+    from swarm_gnn_controller.checkpoint import resolve
+
+    name = CONTROLLER['default_model']
+    return {'name': name, 'sha256': hashlib.sha256(resolve(name).read_bytes()).hexdigest()}
+
+
+def stale(results, current):
+    """Return the line saying why ``results`` are not of the ``current`` default, or None."""
+    measured = results.get('default_model')
+    if measured is None:
+        return ('the tables record no default model (measured before report.py recorded it); '
+                'rerun ./scripts/bench')
+    if measured != current:
+        return (f"the tables were measured with {measured['name']} "
+                f"({measured['sha256'][:12]}), the shipped default is {current['name']} "
+                f"({current['sha256'][:12]}); rerun ./scripts/bench")
+    return None
+
+
 def _fmt(s, unit='', digits=1):
     return f'{s["median"]:.{digits}f}{unit} ({s["min"]:.{digits}f}-{s["max"]:.{digits}f})'
 
@@ -31,8 +60,11 @@ def _fmt(s, unit='', digits=1):
 def markdown(results):
     """Return the markdown tables of the results."""
     m = results['machine']
+    model = results.get('default_model')
+    flown = (f" The GNN rows fly the default `{model['name']}` (checkpoint SHA-256 "
+             f"{model['sha256'][:12]})." if model else '')
     lines = [f'Machine: {m["cpu"]}, {m["cpus"]} cores, Python {m["python"]}; '
-             f'{m["date"]}. Figures: median (min-max) of repeated runs.', '']
+             f'{m["date"]}. Figures: median (min-max) of repeated runs.{flown}', '']
     physics = results.get('physics')
     if physics:
         lines += ['| physics + PID core (no ROS) | drone-steps/s |', '|---|---|']
@@ -115,8 +147,22 @@ def main(argv=None):
                         help="the run's JSON files; without it, --json is read back and only the "
                              'markdown is written again (after a change of this report)')
     parser.add_argument('--json', type=Path, required=True)
-    parser.add_argument('--markdown', type=Path, required=True)
+    parser.add_argument('--markdown', type=Path)
+    parser.add_argument('--check', action='store_true',
+                        help='only check that --json was measured with the shipped default '
+                             'model: exit 1 with the reason if not')
     args = parser.parse_args(argv)
+    if args.check:
+        try:
+            why = stale(json.loads(args.json.read_text()), default_model())
+        except (OSError, ValueError) as error:
+            why = f'cannot read {args.json}: {error}'
+        if why:
+            print(f'error: {args.json}: {why}', file=sys.stderr)
+            return 1
+        return 0
+    if args.markdown is None:
+        parser.error('--markdown is required (unless --check)')
     if args.folder is None:
         results = json.loads(args.json.read_text())
         args.markdown.write_text(markdown(results) + '\n')
@@ -125,6 +171,7 @@ def main(argv=None):
     results = {
         'machine': {'cpu': _cpu_model(), 'cpus': os.cpu_count(),
                     'python': platform.python_version(), 'date': date.strip()},
+        'default_model': default_model(),
         **{name: _load(args.folder, name)
            for name in ('physics', 'boids', 'gnn', 'graph', 'faults')},
     }

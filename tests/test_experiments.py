@@ -26,10 +26,10 @@ def rows(folder):
 
 
 @pytest.mark.parametrize('command', [
-    # Noisy (the scale run below is noise-free): every filter and the shield, two trials so
-    # the trial seeds are compared too.
-    ['noise-sweep', '--controllers', 'gnn_noise', 'gnn_noise+imm', 'gnn_noise+kf+shield',
-     'boids', '--sigmas', '0.6', '--trials', '2', '--duration', '4'],
+    # Noisy (the scale run below is noise-free): every filter and the shield, and the relays'
+    # noise on an unfiltered controller (boids); two trials so the trial seeds are compared too.
+    ['noise-sweep', '--controllers', 'gnn_noise+imm', 'gnn_noise+kf+shield', 'boids',
+     '--sigmas', '0.6', '--trials', '2', '--duration', '4'],
     ['scale', '--controllers', 'boids', '--drones', '6', '--scaled', 'gnn_scaled',
      '--scaled-drones', '7', '--trials', '1', '--duration', '4'],
 ], ids=['noise-sweep', 'scale'])

@@ -2,6 +2,7 @@
 environment, and a node started in the wrong clock mode says so.
 """
 
+import json
 import os
 from pathlib import Path
 import shutil
@@ -109,13 +110,15 @@ def test_scripts_test_fails_and_names_the_suite_whose_pytest_crashed(tmp_path):
 
 
 def test_stress_check_counts_each_tests_passes_over_the_runs(tmp_path):
+    # No busy process beside the two runs (--hog 0): one would take a core from every other
+    # test of this suite's parallel phase for the minute this test runs.
     env = dict(os.environ, SWARM_STRESS_RESULTS=str(tmp_path))
-    result = subprocess.run([str(ROOT / 'scripts' / 'test-stress'), '--runs', '2', '--hog', '1',
+    result = subprocess.run([str(ROOT / 'scripts' / 'test-stress'), '--runs', '2', '--hog', '0',
                              '--', '-k', 'test_summary_passes_a_complete_run'], cwd=ROOT,
                             env=env, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     assert '| test_scripts::test_summary_passes_a_complete_run | 2 | 0 | 0 |' in result.stdout
-    assert '2 runs of the system tests, 1 busy processes beside them' in result.stdout
+    assert '2 runs of the system tests, 0 busy processes beside them' in result.stdout
     assert (tmp_path / 'stress.md').is_file() and len(list(tmp_path.glob('run*.xml'))) == 2
     bad = subprocess.run([str(ROOT / 'scripts' / 'test-stress'), '--runs', '0'], cwd=ROOT,
                          capture_output=True, text=True, timeout=60)
@@ -207,3 +210,29 @@ def test_a_node_in_another_clock_mode_than_the_simulator_names_the_parameter(nod
     errors = [line for line in lines if '[ERROR]' in line]
     assert len(errors) == 1, ''.join(lines)
     assert 'runs clock:=lockstep' in errors[0] and "'-p clock:=realtime'" in errors[0], errors
+
+
+def test_bench_check_fails_when_the_tables_were_measured_with_another_default_model(tmp_path):
+    """``./scripts/bench --check`` (benchmarks/report.py --check): results.json names the
+    default checkpoint it flew; another shipped default, or none recorded, is exit 1 with one
+    line naming both."""
+    sys.path.insert(0, str(ROOT / 'benchmarks'))
+    try:
+        import report
+    finally:
+        sys.path.pop(0)
+    current = report.default_model()
+    assert current['name'] == 'gnn_general_fast' and len(current['sha256']) == 64
+    assert report.stale({'default_model': current}, current) is None
+    assert 'record no default model' in report.stale({}, current)
+    old = {'name': 'gnn_general', 'sha256': '0' * 64}
+    assert 'measured with gnn_general (000000000000)' in report.stale({'default_model': old},
+                                                                      current)
+    for results, status in (({'default_model': current}, 0), ({'default_model': old}, 1)):
+        path = tmp_path / 'results.json'
+        path.write_text(json.dumps(results))
+        run = subprocess.run([sys.executable, str(ROOT / 'benchmarks' / 'report.py'), '--check',
+                              '--json', str(path)], capture_output=True, text=True, timeout=60)
+        assert run.returncode == status, run.stderr
+        assert (run.stderr == '') if status == 0 else (
+            len(run.stderr.strip().splitlines()) == 1 and 'rerun ./scripts/bench' in run.stderr)
