@@ -92,15 +92,20 @@ def _step(stamp):
     return round((stamp.sec + stamp.nanosec * 1e-9) * PID_HZ)
 
 
+@pytest.mark.serial   # it flies on the wall clock
 @pytest.mark.timeout(400)
 def test_live_server_streams_markers_and_odometry_of_the_flight(tmp_path):
     port = _free_port()
     client = Client(port)
     client.start()
     out = tmp_path / 'live'
+    # In real time, as a user watches (README: --foxglove with --clock realtime): the flight
+    # lasts its 8 s whatever the host's speed. In lockstep, a fast host flew the composed
+    # 3-drone episode in about a second, before the server's topic scan (every 0.5 s) and the
+    # client's subscription had caught up: the client decoded no /drone0/odom at all.
     command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--compose',
-               '--foxglove', str(port), '--drones', '3', '--duration', '8', '--noise', '0.3',
-               '--filter-sigma', '0.3', '--output', str(out)]
+               '--foxglove', str(port), '--clock', 'realtime', '--drones', '3', '--duration',
+               '8', '--noise', '0.3', '--filter-sigma', '0.3', '--output', str(out)]
     result = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     assert f'connect to ws://localhost:{port}' in result.stderr

@@ -378,7 +378,7 @@ def report(args, scenario, model, summary, t, position, velocity, failure=None):
     print(json.dumps({k: summary[k] for k in (
         'drones_at_goal', 'collisions', 'episode_reward', 'real_time_factor', 'late_inputs')}))
     tolerance = (f'within {scenario.goal_tolerance:.2f} m'
-                 + (' (auto for this many drones)' if scenario.goal_tolerance_auto else ''))
+                 + (' (goal_tolerance auto)' if scenario.goal_tolerance_auto else ''))
     print(f'{summary["drones_at_goal"]}/{scenario.n_drones} drones at the goal {tolerance} '
           f'(max distance {max(distances):.2f} m), {summary["collisions"]} collisions, reward '
           f'{summary["episode_reward"]:.1f}, {summary["real_time_factor"]:.1f}x real time; '
