@@ -27,11 +27,6 @@ class GnnPolicy:
 
     """
 
-    @property
-    def uses_uncertainty(self) -> bool:
-        """Whether the model's sender features include the estimates' std (``others_std``)."""
-        return self.dynamics.features.uncertainty
-
     def __init__(self, dynamics: GnnDynamics, dt: float, device='cpu',
                  max_delta_v: Optional[float] = None, source: str = ''):
         self.device = torch.device(device)
@@ -42,6 +37,11 @@ class GnnPolicy:
         self.dt = float(dt)
         self.max_delta_v = max_delta_v
         self.source = source
+
+    @property
+    def uses_uncertainty(self) -> bool:
+        """Whether the model's sender features include the estimates' std (``others_std``)."""
+        return self.dynamics.features.uncertainty
 
     @classmethod
     def from_checkpoint(cls, name_or_path, device='cpu',

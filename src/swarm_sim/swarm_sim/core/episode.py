@@ -70,17 +70,18 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
     reward = RewardParams() if reward is None else reward
     loop = LoopParams() if loop is None else loop
     sc, perception = scenario, spec.perception
-    seed = sc.seed
     n = sc.n_drones
     ids = np.arange(n)
     world = world_arrays(sc)
     period_ns = 1_000_000_000 // sc.pid_hz
     ctrl_every = sc.pid_steps_per_ctrl
     max_step = round(sc.duration_s * sc.pid_hz)
-    channels = [NoiseChannel(spec.noise, seed, i) for i in ids]
+    channels = [NoiseChannel(spec.noise, sc.seed, i) for i in ids]
     pipelines = [DronePipeline(i, policy, perception.filter_sigma, spec.safety,
                                loop.ctrl_max_speed, filter_motion=perception.filter_motion)
                  for i in ids]
+    flying = [i for i in ids if i not in dead_controllers]
+    flying_pipelines = [pipelines[i] for i in flying]
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
     pids = (VelocityPid(n, pid_hz=sc.pid_hz) if loop.batched else
             [DronePid(pid_hz=sc.pid_hz) for _ in ids])
@@ -104,12 +105,11 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
                 # Every relay observes (its noise stream advances) even for a dead controller.
                 seen = [channels[i].observe(ids, state.position, state.velocity, world.goal,
                                             world.obstacle_centres) for i in ids]
-                flying = [i for i in ids if i not in dead_controllers]
                 owns = np.c_[state.position[:, :2], state.velocity[:, :2]]
                 if loop.batched and flying:
-                    commands = step_batch([pipelines[i] for i in flying], k / sc.pid_hz,
-                                          owns[flying], ids, [seen[i] for i in flying],
-                                          world.obstacle_radii, truth=truth)
+                    commands = step_batch(flying_pipelines, k / sc.pid_hz, owns[flying], ids,
+                                          [seen[i] for i in flying], world.obstacle_radii,
+                                          truth=truth)
                 else:
                     commands = [pipelines[i].step(k / sc.pid_hz, owns[i], ids, seen[i],
                                                   world.obstacle_radii, truth=truth)

@@ -164,7 +164,7 @@ def step_batch(pipelines, t_s, owns, ids, observations, obstacle_radii, truth=No
     policy = pipelines[0].policy
     inputs = stack_inputs([p.perceive(t_s, own, ids, o, obstacle_radii)
                            for p, own, o in zip(pipelines, owns, observations, strict=True)])
-    see_truth = getattr(policy, 'see_truth', None)
+    see_truth = pipelines[0]._see_truth
     if see_truth is not None and truth is not None:
         see_truth(**stack_inputs([p.truth_inputs(own, ids, truth, obstacle_radii)
                                   for p, own in zip(pipelines, owns, strict=True)]))
