@@ -14,13 +14,14 @@ import time
 
 import numpy as np
 
+from swarm_sim.core.command import Commander, counts_as_contact
 from swarm_sim.core.guards import SetpointGuard
+from swarm_sim.core.mission import mission_time_limit, MissionRunner
 from swarm_sim.core.noise import NoiseChannel, Observation
 from swarm_sim.core.physics import DRONE_DRONE, SwarmPhysics
 from swarm_sim.core.pid import DronePid, VelocityPid
 from swarm_sim.core.pipeline import DronePipeline, step_batch
 from swarm_sim.core.reward import EpisodeMetrics, RewardParams
-from swarm_sim.core.world import world_arrays
 
 
 @dataclass(frozen=True)
@@ -47,9 +48,10 @@ class EpisodeResult:
     contacts: list = field(default_factory=list)   # physics.ContactEvent of the episode
     contact_log: list = field(default_factory=list)  # [time_s, [drone ids]] of each collision
     wall_time_s: float = 0.0
+    legs: list | None = None   # a mission's per-leg results (MissionRunner.results)
 
 
-def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
+def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mission=None):
     """Fly one episode of ``scenario`` with ``policy`` on every drone; return EpisodeResult.
 
     This is the in-process flight of ``swarm_up --transport inproc``, the experiments, DAgger
@@ -65,6 +67,12 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
     :class:`swarm_gnn_controller.training.labelling.LabellingPolicy`) is handed, just before each
     ``command``, the same drone's inputs built from the true state instead of its noisy,
     filtered view (same keyword arguments as ``command``). The flight does not depend on it.
+
+    ``mission`` (legs of :func:`swarm_sim.core.mission.parse_mission`) is flown through a
+    :class:`~swarm_sim.core.command.Commander` as the simulator node flies one: the episode
+    ends when its last leg does (at the latest after ``mission_time_limit``), and the result's
+    ``legs`` hold each leg's outcome. Ground contacts of drones on the ground, taking off or
+    landing are no collisions.
     """
     started = time.perf_counter()
     reward = RewardParams() if reward is None else reward
@@ -72,10 +80,13 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
     sc, perception = scenario, spec.perception
     n = sc.n_drones
     ids = np.arange(n)
-    world = world_arrays(sc)
+    commander = Commander(sc)
+    world, version = commander.world, commander.version
+    runner = None if mission is None else MissionRunner(mission, commander, sc.ctrl_hz)
     period_ns = 1_000_000_000 // sc.pid_hz
     ctrl_every = sc.pid_steps_per_ctrl
-    max_step = round(sc.duration_s * sc.pid_hz)
+    max_step = round((sc.duration_s if runner is None else mission_time_limit(mission))
+                     * sc.pid_hz)
     channels = [NoiseChannel(spec.noise, sc.seed, i) for i in ids]
     pipelines = [DronePipeline(i, policy, perception.filter_sigma, spec.safety,
                                loop.ctrl_max_speed, filter_motion=perception.filter_motion)
@@ -92,11 +103,19 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
     with SwarmPhysics.from_scenario(sc) as physics:
         for k in range(max_step + 1):
             state = physics.state()
-            t_ns = k * period_ns
+            t_ns, t_s = k * period_ns, k / sc.pid_hz
+            if runner is not None:
+                runner.update(t_s, state.position)
+            if commander.version != version:   # a command changed the world or the plans
+                world, version = commander.world, commander.version
+                physics.set_obstacles(commander.obstacles)
+                metrics.retarget(world)
+                for pipeline in pipelines:
+                    pipeline.new_world()
             positions.append(state.position)
             velocities.append(state.velocity)
-            metrics.add_state(k / sc.pid_hz, state.position, score=k % reward_every == 0)
-            if k == max_step:
+            metrics.add_state(t_s, state.position, score=k % reward_every == 0)
+            if k == max_step or (runner is not None and runner.finished):
                 break
             if k % ctrl_every == 0:
                 # Handed to a labelling policy's see_truth; the flight does not depend on it.
@@ -116,22 +135,35 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=()):
                                 for i in flying]
                 for i, v in zip(flying, commands, strict=True):
                     guards[i].set(t_ns, v)
-            targets = [guards[i].target(t_ns, state.position[i, :2]) for i in ids]
+            plans = commander.plans
+            steers, on = plans.steers(t_s), plans.motors_on(t_s)
+            altitude = plans.altitude(t_s)
+            targets = [guards[i].target(t_ns, state.position[i, :2]) if steers[i] else
+                       (0.0, 0.0) for i in ids]   # taking off, landing: hold x, y
             if loop.batched:
-                rpm = pids.compute(state, np.array(targets), sc.altitude)
+                pids.reset(~on)
+                rpm = pids.compute(state, np.array(targets), altitude)
             else:
                 rpm = np.empty((n, 4))
                 position, quaternion, velocity = (a.tolist() for a in (
                     state.position, state.quaternion, state.velocity))
                 for i in ids:   # one drone at a time, as the PID nodes do
+                    if not on[i]:
+                        pids[i].reset()
                     rpm[i] = pids[i].compute(position[i], quaternion[i], velocity[i],
-                                             targets[i], sc.altitude)
+                                             targets[i], float(altitude[i]))
+            rpm[~on] = 0.0
+            t_next = (k + 1) / sc.pid_hz
             for event in physics.step(rpm, sc.physics_steps_per_pid):
+                if not counts_as_contact(plans, t_next, event.kind, event.a):
+                    continue
                 contacts.append(event)
                 other = event.b if event.kind == DRONE_DRONE else None
-                metrics.add_collision((k + 1) / sc.pid_hz, event.a, other)
+                metrics.add_collision(t_next, event.a, other)
+                if runner is not None:
+                    runner.add_contacts(1)
     return EpisodeResult(
         t=np.arange(len(positions)) / sc.pid_hz, position=np.array(positions),
         velocity=np.array(velocities), metrics=metrics.summary(), contacts=contacts,
-        contact_log=metrics.contacts,
-        wall_time_s=time.perf_counter() - started)
+        contact_log=metrics.contacts, wall_time_s=time.perf_counter() - started,
+        legs=None if runner is None else runner.results)

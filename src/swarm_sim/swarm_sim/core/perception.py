@@ -75,6 +75,11 @@ class ObservationFilter:
         self._models = None           # 'imm': x (M models, K, 2, 2), p (M, K, 2, 2, 2), w (M, K)
         self._static = None           # goal + obstacles: ((S, 2) estimate, (S, 2) variance)
 
+    def forget_world(self):
+        """Forget the goal's and the obstacles' estimates (the world changed: a new goal, an
+        obstacle added or removed); the other drones' tracks stay."""
+        self._static = None
+
     def position_std(self):
         """Return the standard deviation [m] of the last estimates' horizontal positions.
 

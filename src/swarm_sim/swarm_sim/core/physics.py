@@ -317,6 +317,30 @@ class SwarmPhysics:
                 events.append(ContactEvent(self._step_count, *key))
         self._active = active
 
+    def set_obstacles(self, obstacles) -> None:
+        """Make the world's obstacles ``obstacles`` (a sequence of ``scenario.Obstacle``).
+
+        Bodies of obstacles that stay are kept, the others removed and the new ones built;
+        contact indices follow the new order. Ongoing contacts with removed obstacles end.
+        """
+        obstacles = tuple(obstacles)
+        if obstacles == self.obstacles:
+            return
+        cid = self._client
+        kept = {}
+        for o, body in zip(self.obstacles, self._obstacle_ids, strict=True):
+            if o in obstacles and o not in kept:
+                kept[o] = body
+            else:
+                p.removeBody(body, physicsClientId=cid)
+        self._obstacle_ids = [kept.pop(o) if o in kept else self._create_obstacle(o)
+                              for o in obstacles]
+        self.obstacles = obstacles
+        self._owner = {b: v for b, v in self._owner.items() if v[0] != 'obstacle'}
+        self._owner.update({b: ('obstacle', i) for i, b in enumerate(self._obstacle_ids)})
+        self._active = {k: v for k, v in self._active.items() if k[0] != DRONE_OBSTACLE}
+        p.performCollisionDetection(physicsClientId=cid)
+
     # -- world building, images ------------------------------------------------------------
 
     def _create_ground(self) -> int:

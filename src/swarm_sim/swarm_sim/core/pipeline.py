@@ -88,6 +88,10 @@ class DronePipeline:
         self.filter.reset()
         self._view = None
 
+    def new_world(self):
+        """The world changed (goal, obstacles): estimate it afresh from the next observation."""
+        self.filter.forget_world()
+
     def perceive(self, t_s, own, ids, observation, obstacle_radii):
         """Filter one observation; return the policy's keyword arguments (a batch of one).
 

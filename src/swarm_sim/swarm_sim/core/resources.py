@@ -45,3 +45,8 @@ def scenario_path(name_or_path):
 def reward_config_path():
     """Return the path of the installed reward constants (config/reward.yaml)."""
     return share_dir('swarm_sim') / 'config' / 'reward.yaml'
+
+
+def mission_path(name_or_path):
+    """Return the path of a mission YAML given by path or by installed name."""
+    return resolve_file(name_or_path, 'swarm_sim', 'config/missions', '.yaml', 'mission')

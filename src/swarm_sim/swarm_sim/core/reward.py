@@ -119,6 +119,17 @@ class EpisodeMetrics:
         self.goal_distance = np.full(len(self.ids), math.inf)
         self.time_s = 0.0
 
+    def retarget(self, world):
+        """Take a changed world (a new goal, tolerance or obstacles) from now on.
+
+        ``world`` is a :class:`~swarm_sim.core.arrays.WorldArrays`. A drone that reached an
+        earlier goal keeps its record (``time_to_goal_s`` is the first arrival).
+        """
+        self.goal = np.asarray(world.goal, float)
+        self.goal_tolerance = float(world.goal_tolerance)
+        self.obstacle_centres = np.asarray(world.obstacle_centres, float).reshape(-1, 3)
+        self.obstacle_radii = np.asarray(world.obstacle_radii, float).reshape(-1)
+
     def add_state(self, time_s, position, score=True):
         """Update with the state (N, 3) at ``time_s``; add its reward when ``score``."""
         self.time_s = float(time_s)

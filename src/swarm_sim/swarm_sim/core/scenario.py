@@ -21,7 +21,10 @@ obstacles                     list of {shape: sphere | cylinder, centre: [x, y] 
 arena                         {x: [min, max], y: [min, max], z: [min, max]} [m]
 physics_hz, pid_hz, ctrl_hz   integer rates [Hz]; pid_hz divides physics_hz, ctrl_hz pid_hz
 clock, lockstep_timeout_s     'lockstep' | 'realtime'; wall-clock wait for inputs [s]
-seed, duration_s              integer >= 0; episode length [s]
+seed, duration_s              integer >= 0; episode length [s] (a mission's cap)
+start_on_ground               true: the drones stand on the ground, rotors off, until told to
+                              take off (swarm_sim.core.command); false (default): they start
+                              hovering at the flight altitude
 physics                       {drag, ground_effect, downwash}: booleans, all false by default
 ============================  =================================================================
 
@@ -145,6 +148,7 @@ class Scenario:
     physics: PhysicsOptions = field(default_factory=PhysicsOptions)
     #: ``goal_tolerance: auto`` in YAML: the tolerance follows the drone count (replace, too)
     goal_tolerance_auto: bool = False
+    start_on_ground: bool = False  # wait on the ground, rotors off, for a take-off command
 
     max_drones = MAX_DRONES
 
@@ -172,6 +176,7 @@ class Scenario:
             'physics_hz': self.physics_hz, 'pid_hz': self.pid_hz, 'ctrl_hz': self.ctrl_hz,
             'clock': self.clock, 'lockstep_timeout_s': self.lockstep_timeout_s,
             'seed': self.seed, 'duration_s': self.duration_s,
+            'start_on_ground': self.start_on_ground,
             'physics': {f.name: getattr(self.physics, f.name) for f in fields(PhysicsOptions)},
         }
 
@@ -181,9 +186,10 @@ class Scenario:
 
     @property
     def start_positions_3d(self) -> np.ndarray:
-        """(N, 3) start positions at the flight altitude [m]."""
+        """(N, 3) start positions [m]: at the flight altitude, or resting on the ground."""
         xy = np.asarray(self.start_positions, dtype=float).reshape(-1, 2)
-        return np.column_stack([xy, np.full(len(xy), self.altitude)])
+        z = _DRONE_HALF_LENGTH if self.start_on_ground else self.altitude
+        return np.column_stack([xy, np.full(len(xy), z)])
 
     @property
     def physics_steps_per_pid(self) -> int:
@@ -334,6 +340,8 @@ def _parse(data: Mapping[str, Any], name: str | None) -> Scenario:
             kw[key] = _integer(data[key], key)
     if 'clock' in data:
         kw['clock'] = data['clock']
+    if 'start_on_ground' in data:
+        kw['start_on_ground'] = _boolean(data['start_on_ground'], 'start_on_ground')
     if 'goal' in data:
         kw['goal'] = _vector(data['goal'], 'goal', (2,))
     if data.get('start_positions') is not None:
@@ -417,6 +425,8 @@ def _validate(s: Scenario) -> None:
                              'e.g. 40, 50, 100, 200, 250')
     if s.clock not in CLOCK_MODES:
         raise ValueError(f'clock: must be one of {", ".join(CLOCK_MODES)}, got {_show(s.clock)}')
+    if not isinstance(s.start_on_ground, bool):
+        raise ValueError(f'start_on_ground: must be true or false, got {_show(s.start_on_ground)}')
     if not isinstance(s.goal_tolerance_auto, bool):
         raise ValueError(f'goal_tolerance_auto: must be true or false, got '
                          f'{_show(s.goal_tolerance_auto)}')
