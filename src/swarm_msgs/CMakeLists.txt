@@ -7,6 +7,7 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(service_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 # Workaround for the ROS 2 Jazzy Python wheels (no-op on a normal ROS install): the exported
 # `*__rosidl_generator_py` targets of the message wheels name the include directories of the
@@ -42,7 +43,13 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SwarmMetrics.msg"
   "msg/NodeReady.msg"
   "srv/ResetEpisode.srv"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
+  "srv/Takeoff.srv"
+  "srv/Land.srv"
+  "srv/GoTo.srv"
+  "srv/AddObstacle.srv"
+  "srv/RemoveObstacle.srv"
+  "action/FlyTo.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

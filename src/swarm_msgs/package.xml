@@ -4,7 +4,8 @@
   <name>swarm_msgs</name>
   <version>0.1.0</version>
   <description>Interfaces of the swarm stack: swarm state, world, motor commands, events,
-    metrics and the episode reset service. Per-drone data as flat arrays.</description>
+    metrics, the episode reset service, the run-time commands (take-off, land, go_to, obstacles) and
+    the fly_to action. Per-drone data as flat arrays.</description>
   <maintainer email="swarm-stack@example.com">Swarm stack maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -15,6 +16,7 @@
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>service_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

@@ -7,6 +7,9 @@ uint8 GOAL_REACHED = 4              # drone_id entered the goal tolerance for th
 uint8 LATE_INPUT = 5                # lockstep timed out waiting for drone_id's motor command
 uint8 EPISODE_END = 6               # the episode is over (time limit, reset or shutdown)
 uint8 EPISODE_START = 7             # a new episode began (start-up or reset)
+uint8 COMMAND = 8                   # a command took effect (detail: which; swarm_sim.ros.commands)
+uint8 COMMAND_REJECTED = 9          # a command was rejected (detail: which, and why)
+uint8 LEG_END = 10                  # a mission leg ended (detail: its result as JSON)
 
 std_msgs/Header header    # stamp: sim time of the event [s]
 uint64 step               # PID step index of the event

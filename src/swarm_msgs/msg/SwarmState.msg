@@ -15,3 +15,4 @@ float64[] positions       # 3 * len(ids): x, y, z of each drone in the world fra
 float64[] velocities      # 3 * len(ids): vx, vy, vz in the world frame [m/s]
 float64[] orientations    # 4 * len(ids): attitude quaternion x, y, z, w [unitless]; may be empty
 uint8[] flags             # len(ids): bitwise OR of the FLAG_* constants
+uint32 world_version      # the /swarm/world version this state was simulated in

@@ -23,6 +23,7 @@ class SwarmStateArrays:
     position: np.ndarray   # (N, 3) [m]
     velocity: np.ndarray   # (N, 3) [m/s]
     flags: np.ndarray  # (N,) uint8
+    world_version: int = 0   # the World version the state was simulated in
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,8 @@ class WorldArrays:
     obstacle_shapes: np.ndarray    # (M,) uint8
     arena_min: np.ndarray          # (3,) [m]
     arena_max: np.ndarray          # (3,) [m]
+    version: int = 0               # changes since the scenario's world (commands)
+    plans: object = None           # swarm_sim.core.command.FlightPlans; None: all flying
 
 
 @dataclass(frozen=True)

@@ -78,11 +78,17 @@ class FlightPlans:
         return FlightPlans(*(a.copy() for a in (self.kind, self.t0, self.t1, self.z0, self.z1)))
 
     def phase(self, t_s):
-        """Return each drone's phase (N,) at ``t_s``: one of GROUND .. LANDED."""
-        done = t_s >= self.t1
+        """Return each drone's phase (N,) at ``t_s``: one of GROUND .. LANDED.
+
+        Before its ramp starts (``t_s < t0``) a drone is in the phase it was in when the plan
+        was made (on the ground before a take-off, flying before a landing): a PID that sees the
+        new plan a step early or late does the same.
+        """
+        started, done = t_s >= self.t0, t_s >= self.t1
+        takeoff = np.where(done, FLYING, np.where(started, TAKEOFF, GROUND))
+        landing = np.where(done, LANDED, np.where(started, LANDING, FLYING))
         return np.where(self.kind == GROUND, GROUND,
-                        np.where(self.kind == TAKEOFF, np.where(done, FLYING, TAKEOFF),
-                                 np.where(done, LANDED, LANDING))).astype(np.uint8)
+                        np.where(self.kind == TAKEOFF, takeoff, landing)).astype(np.uint8)
 
     def altitude(self, t_s):
         """Return each drone's altitude setpoint (N,) [m] at ``t_s``."""
@@ -113,19 +119,20 @@ class Commander:
         scenario: the episode's :class:`~swarm_sim.core.scenario.Scenario` (its world and
             ``start_on_ground``).
 
-    ``world`` is the current :class:`~swarm_sim.core.arrays.WorldArrays`, ``obstacles`` its
+    ``world`` is the current :class:`~swarm_sim.core.arrays.WorldArrays` (with ``version`` and
+    ``plans``, what ``/swarm/world`` carries), ``obstacles`` its
     :class:`~swarm_sim.core.scenario.Obstacle` list (what the physics builds), ``plans`` the
     :class:`FlightPlans`; ``version`` counts the changes (0: the scenario's).
     """
 
     def __init__(self, scenario):
         self.scenario = scenario
-        self.world = world_arrays(scenario)
         self.obstacles = list(scenario.obstacles)
         n = scenario.n_drones
         self.plans = FlightPlans.on_ground(n) if scenario.start_on_ground else \
             FlightPlans.flying(n, scenario.altitude)
         self.version = 0
+        self.world = replace(world_arrays(scenario), plans=self.plans)
 
     # -- the goal and the obstacles -----------------------------------------------------------
 
@@ -237,11 +244,10 @@ class Commander:
             obstacle_shapes=np.array([SHAPES[x.shape] for x in o], np.uint8))
 
     def _change(self, plans=None, **world):
-        if world:
-            self.world = replace(self.world, **world)
         if plans is not None:
             self.plans = plans
         self.version += 1
+        self.world = replace(self.world, **world, plans=self.plans, version=self.version)
 
 
 def _finite(values, size, name):

@@ -138,8 +138,9 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
             plans = commander.plans
             steers, on = plans.steers(t_s), plans.motors_on(t_s)
             altitude = plans.altitude(t_s)
-            targets = [guards[i].target(t_ns, state.position[i, :2]) if steers[i] else
-                       (0.0, 0.0) for i in ids]   # taking off, landing: hold x, y
+            targets = [guards[i].target(t_ns, state.position[i, :2]) for i in ids]
+            targets = [v if steers[i] else (0.0, 0.0)   # taking off, landing: hold x, y
+                       for i, v in zip(ids, targets, strict=True)]
             if loop.batched:
                 pids.reset(~on)
                 rpm = pids.compute(state, np.array(targets), altitude)

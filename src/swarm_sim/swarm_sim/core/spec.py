@@ -18,6 +18,7 @@ error that names the keys allowed::
     noise: {position_sigma: 0.8, velocity_sigma: 0.8, goal_sigma: 0.8, obstacle_sigma: 0.8}
     perception: {filter_sigma: 0.8, filter_motion: cv}
     safety: {}            # the shield with its defaults; null or left out: no shield
+    mission: six_legs     # legs to fly (swarm_sim.core.mission); left out: one flight to the goal
 
 The ROS nodes take the same settings as parameters: :func:`relay_parameters` and
 :func:`controller_parameters` give them, :func:`safety_from_parameters` reads a controller's
@@ -73,6 +74,7 @@ class EpisodeSpec:
     perception: PerceptionParams = field(default_factory=PerceptionParams)
     safety: SafetyParams | None = None   # None: no shield
     transport: str = 'ros'           # 'ros': the ROS 2 graph; 'inproc': the same cores, no ROS
+    mission: str | None = None       # mission YAML (a path or an installed name); None: none
 
     def __post_init__(self):
         if not isinstance(self.scenario, str) or not self.scenario:
@@ -92,6 +94,8 @@ class EpisodeSpec:
             raise ValueError(f'controller must be a name, got {self.controller!r}')
         if self.model is not None and (not isinstance(self.model, str) or not self.model):
             raise ValueError(f'model must be a name or a path, got {self.model!r}')
+        if self.mission is not None and (not isinstance(self.mission, str) or not self.mission):
+            raise ValueError(f'mission must be a name or a path, got {self.mission!r}')
         if self.transport not in TRANSPORTS:
             raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, got "
                              f'{self.transport!r}')

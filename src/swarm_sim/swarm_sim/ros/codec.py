@@ -12,6 +12,7 @@ import struct
 
 import numpy as np
 
+from swarm_msgs.msg import World
 from swarm_sim.core.arrays import (
     MessageError,
     MotorCommandValues,
@@ -19,6 +20,7 @@ from swarm_sim.core.arrays import (
     SwarmStateArrays,
     WorldArrays,
 )
+from swarm_sim.core.command import FlightPlans
 
 
 def to_float64_array(values):
@@ -56,7 +58,8 @@ def seconds_to_stamp(msg_stamp, seconds):
     return msg_stamp
 
 
-def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientation=None):
+def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientation=None,
+                     world_version=0):
     """Fill a ``SwarmState`` message from arrays (see :class:`SwarmStateArrays`)."""
     seconds_to_stamp(msg.header.stamp, time_s)
     msg.header.frame_id = 'world'
@@ -66,6 +69,7 @@ def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientat
     msg.velocities = to_float64_array(velocity)
     msg.orientations = to_float64_array(orientation if orientation is not None else [])
     msg.flags = np.ascontiguousarray(flags, dtype=np.uint8).tobytes()
+    msg.world_version = int(world_version)
     return msg
 
 
@@ -88,7 +92,8 @@ def read_swarm_state(msg):
     return SwarmStateArrays(
         step=int(msg.step), time=stamp_to_seconds(msg.header.stamp), ids=ids,
         position=_floats(msg.positions, 'positions', n, 3),
-        velocity=_floats(msg.velocities, 'velocities', n, 3), flags=flags)
+        velocity=_floats(msg.velocities, 'velocities', n, 3), flags=flags,
+        world_version=int(msg.world_version))
 
 
 def read_swarm_state_cdr(data):
@@ -112,6 +117,7 @@ def read_swarm_state_cdr(data):
                 offset = _aligned(offset, size)
             arrays.append(np.frombuffer(data, dtype, count, offset).copy())
             offset += count * size
+        world_version = _LENGTH.unpack_from(data, _aligned(offset, 4))[0]   # uint32
     except (struct.error, ValueError):
         raise MessageError(f'swarm state is truncated ({len(data)} bytes)') from None
     ids, positions, velocities, _, flags = arrays
@@ -123,7 +129,8 @@ def read_swarm_state_cdr(data):
     return SwarmStateArrays(
         step=step, time=sec + nanosec * 1e-9, ids=ids,
         position=_floats(positions, 'positions', n, 3),
-        velocity=_floats(velocities, 'velocities', n, 3), flags=flags)
+        velocity=_floats(velocities, 'velocities', n, 3), flags=flags,
+        world_version=world_version)
 
 
 def fill_world(msg, time_s, world):
@@ -139,6 +146,12 @@ def fill_world(msg, time_s, world):
     msg.obstacle_shapes = np.ascontiguousarray(world.obstacle_shapes, np.uint8).tobytes()
     msg.arena_min.x, msg.arena_min.y, msg.arena_min.z = (float(v) for v in world.arena_min)
     msg.arena_max.x, msg.arena_max.y, msg.arena_max.z = (float(v) for v in world.arena_max)
+    msg.version = int(world.version)
+    plans = world.plans
+    if plans is not None:
+        msg.plan_kinds = np.ascontiguousarray(plans.kind, np.uint8).tobytes()
+        msg.plan_t0, msg.plan_t1, msg.plan_z0, msg.plan_z1 = (
+            to_float64_array(a) for a in (plans.t0, plans.t1, plans.z0, plans.z1))
     return msg
 
 
@@ -160,7 +173,21 @@ def read_world(msg):
         obstacle_heights=_floats(msg.obstacle_heights, 'obstacle_heights', m, 1)[:, 0],
         obstacle_shapes=shapes,
         arena_min=np.array([msg.arena_min.x, msg.arena_min.y, msg.arena_min.z]),
-        arena_max=np.array([msg.arena_max.x, msg.arena_max.y, msg.arena_max.z]))
+        arena_max=np.array([msg.arena_max.x, msg.arena_max.y, msg.arena_max.z]),
+        version=int(msg.version), plans=read_flight_plans(msg))
+
+
+def read_flight_plans(msg):
+    """Decode a ``World``'s per-drone flight plans (FlightPlans), or None when it has none."""
+    n = len(msg.plan_kinds)
+    if n == 0:
+        return None
+    kinds = np.frombuffer(bytes(msg.plan_kinds), dtype=np.uint8).copy()
+    rows = [_floats(getattr(msg, f'plan_{k}'), f'plan_{k}', n, 1)[:, 0]
+            for k in ('t0', 't1', 'z0', 'z1')]
+    if not set(kinds.tolist()) <= {World.PLAN_GROUND, World.PLAN_TAKEOFF, World.PLAN_LANDING}:
+        raise MessageError(f'plan_kinds holds an unknown kind: {sorted(set(kinds.tolist()))}')
+    return FlightPlans(kinds, *rows)
 
 
 def stamp_to_ns(stamp):

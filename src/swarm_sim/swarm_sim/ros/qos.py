@@ -39,6 +39,12 @@ LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: ``/swarm/world``: latched, and every version kept, so that a late reader of a world a command
+#: changed still gets the version each state names (SwarmState.world_version).
+WORLD = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 #: Readers of a latched topic: the same, with room for a burst from other writers (garbage
 #: on the topic) not to evict the one good sample before the callback takes it.
 LATCHED_READER = QoSProfile(

@@ -19,6 +19,7 @@ import subprocess
 import time
 from xml.sax.saxutils import escape
 
+from swarm_sim.core.resources import mission_path
 from swarm_sim.ros.params import yaml_scalar
 from swarm_sim.tools.plugins import controllers, node_class
 
@@ -80,7 +81,7 @@ def resolve_model(episode):
 
 
 def plan_graph(scenario_file, scenario, episode=None, recording=False, markers=False,
-               params_file=None, startup_timeout_s=None):
+               params_file=None, startup_timeout_s=None, until_stopped=False):
     """Return the NodeSpecs of the whole graph for ``scenario`` (a loaded Scenario).
 
     ``episode`` (a :class:`swarm_sim.core.spec.EpisodeSpec`; default its defaults) gives the
@@ -93,7 +94,8 @@ def plan_graph(scenario_file, scenario, episode=None, recording=False, markers=F
     ``--params-file``, under the graph's own values: what the graph sets (the scenario, its
     drone count, clock, seed and rates, the noise, the model, the filter and the shield) wins
     over the file (see :func:`check_params_file`); ``startup_timeout_s``: the simulator's
-    (None: its default, 30 s + 3 s per drone).
+    (None: its default, 30 s + 3 s per drone); ``until_stopped``: the simulator runs until
+    stopped, commanded at run time. The episode's ``mission`` goes to the simulator.
     """
     from swarm_sim.core.spec import controller_parameters, EpisodeSpec, relay_parameters
 
@@ -113,6 +115,10 @@ def plan_graph(scenario_file, scenario, episode=None, recording=False, markers=F
                   ('clock_hz', scenario.ctrl_hz)]
     if startup_timeout_s is not None:
         sim_params.append(('startup_timeout_s', float(startup_timeout_s)))
+    if episode.mission is not None:   # the simulator flies its legs
+        sim_params.append(('mission', str(mission_path(episode.mission))))
+    if until_stopped:
+        sim_params.append(('until_stopped', True))
     specs = [
         NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
         NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',

@@ -32,7 +32,7 @@ def run_inproc(args, scenario, model, policy, reward):
     from swarm_sim.core.episode import fly, LoopParams
 
     result = fly(scenario, policy, args.episode, reward=reward,
-                 loop=LoopParams(batched=args.batched))
+                 loop=LoopParams(batched=args.batched), mission=args.legs)
     sim_time = float(result.t[-1])
     summary = {**_summary_base(args, scenario, model, 'inproc'), **result.metrics,
                'sim_time_s': sim_time, 'wall_time_s': result.wall_time_s,
@@ -46,7 +46,8 @@ def run_inproc(args, scenario, model, policy, reward):
                'late_inputs_per_drone': [0] * scenario.n_drones,
                'node_deaths': [], 'node_restarts': [], 'rejected_messages': 0,
                'diagnostics': {}, 'contacts': result.contact_log,
-               'missing_states': 0, 'completed': True, 'failure': None}
+               'missing_states': 0, 'legs': result.legs, 'completed': True,
+               'failure': None}
     return summary, result.t, result.position, result.velocity
 
 

@@ -107,6 +107,17 @@ def build_parser():
     parser.add_argument('--seed', type=int, default=None, help="seed; default the scenario's")
     parser.add_argument('--duration', type=float, default=None,
                         help="episode length [s sim time]; default the scenario's")
+    parser.add_argument('--mission', metavar='FILE', default=None,
+                        help='fly the legs of a mission file (take-off, go_to, obstacles, '
+                             'hold, land; swarm_sim.core.mission), a path or an installed name '
+                             '(six_legs); the run ends with its last leg and summary.json has '
+                             "each leg's result. With --scenario ground_start the drones start "
+                             'on the ground')
+    parser.add_argument('--until-stopped', action='store_true',
+                        help='run until Ctrl-C, whatever the episode length, and command the '
+                             'swarm meanwhile: ros2 service call /all/takeoff, ros2 action '
+                             'send_goal /swarm/fly_to, ros2 topic pub /swarm/goal, ... (ROS '
+                             'transport only; --timeout then defaults to none)')
     parser.add_argument('--clock', choices=('lockstep', 'realtime'), default=None,
                         help="clock mode; default the scenario's")
     parser.add_argument('--transport', choices=('ros', 'inproc'), default=None,
@@ -135,8 +146,9 @@ def build_parser():
     parser.add_argument('--video', action='store_true',
                         help='write an animated top-down view of the flight to flight.gif in '
                              'the run folder')
-    parser.add_argument('--timeout', type=float, default=600.0,
-                        help='give up when the episode has not ended after this long [s wall]')
+    parser.add_argument('--timeout', type=float, default=None,
+                        help='give up when the episode has not ended after this long [s wall]; '
+                             'default 600, none with --until-stopped')
     parser.add_argument('--startup-timeout', type=float, default=None, metavar='S',
                         help="fail, before step 0, when not every drone's relay, controller and "
                              'PID is ready after this long [s wall]; default 30 s + 3 s per '
@@ -203,7 +215,8 @@ def episode_from_args(args):
     changes = {key: getattr(args, flag) for flag, key in (
         ('scenario', 'scenario'), ('drones', 'n_drones'), ('seed', 'seed'),
         ('duration', 'duration_s'), ('clock', 'clock'), ('controller', 'controller'),
-        ('model', 'model'), ('transport', 'transport')) if getattr(args, flag) is not None}
+        ('model', 'model'), ('transport', 'transport'), ('mission', 'mission'))
+        if getattr(args, flag) is not None}
     noise, perception, safety = base.noise, base.perception, base.safety
     if args.noise is not None:
         noise = replace(noise, position_sigma=args.noise, velocity_sigma=args.noise,
@@ -253,6 +266,24 @@ def _check_args(args):
     if args.startup_timeout is not None and not args.startup_timeout > 0:
         raise UsageError(f'--startup-timeout {args.startup_timeout}: give a positive number of '
                          'seconds')
+    if args.timeout is None:
+        args.timeout = math.inf if args.until_stopped else 600.0
+    if args.until_stopped and episode.transport == 'inproc':
+        raise UsageError('--until-stopped waits for commands over ROS: drop --transport inproc '
+                         '(an in-process run flies a --mission or the episode length)')
+    if args.until_stopped and episode.mission is not None:
+        raise UsageError('--until-stopped and --mission: give one (a mission ends with its last '
+                         'leg)')
+    args.legs = None
+    if episode.mission is not None:
+        from swarm_sim.core.mission import load_mission, MissionError
+        from swarm_sim.core.resources import mission_path
+
+        try:
+            args.mission_file = mission_path(episode.mission)
+            args.legs = load_mission(args.mission_file)
+        except (FileNotFoundError, MissionError) as error:
+            raise UsageError(f'--mission {error}') from None
     if args.batched and episode.transport != 'inproc':
         raise UsageError('--batched batches the in-process policy calls: add --transport inproc '
                          '(on the ROS graph each controller node calls its own)')
@@ -318,7 +349,8 @@ def _plan(args, scenario_file, scenario, model):
     """Return the NodeSpecs of the graph this command line flies."""
     return plan_graph(scenario_file, scenario, args.episode, recording=args.record,
                       markers=args.markers, params_file=args.params_file,
-                      startup_timeout_s=startup_limit_s(args, scenario) + 30.0)
+                      startup_timeout_s=startup_limit_s(args, scenario) + 30.0,
+                      until_stopped=args.until_stopped)
 
 
 def dry_run(args, scenario_file, scenario, model):
@@ -360,6 +392,8 @@ def _summary_base(args, scenario, model, transport):
         # the radius drones_at_goal counts within; auto: packing_tolerance(n_drones)
         'goal_tolerance_m': scenario.goal_tolerance,
         'goal_tolerance_auto': scenario.goal_tolerance_auto,
+        'mission': args.episode.mission, 'until_stopped': bool(args.until_stopped),
+        'start_on_ground': scenario.start_on_ground,
     }
 
 
@@ -375,6 +409,10 @@ def report(args, scenario, model, summary, t, position, velocity, failure=None):
         files['video'] = write_video(Path(args.output) / 'flight.gif', t, position, world,
                                      summary['contacts'], title=title)
     distances = summary['final_goal_distance_m']
+    for leg in summary.get('legs') or ():
+        print(f"leg {leg['leg']} {leg['kind']}: {leg['outcome']} after {leg['duration_s']:.1f} s, "
+              f"{leg['at_goal']}/{scenario.n_drones} at the goal, {leg['contacts']} contacts"
+              + (f" ({leg['reason']})" if 'reason' in leg else ''))
     print(json.dumps({k: summary[k] for k in (
         'drones_at_goal', 'collisions', 'episode_reward', 'real_time_factor', 'late_inputs')}))
     tolerance = (f'within {scenario.goal_tolerance:.2f} m'
@@ -393,7 +431,7 @@ def report(args, scenario, model, summary, t, position, velocity, failure=None):
 class Progress:
     """Live progress on stderr: sim time, real-time factor, drones at goal, collisions."""
 
-    def __init__(self, scenario, quiet=False):
+    def __init__(self, scenario, quiet=False, length_s=None):
         self.quiet = quiet
         self.scenario = scenario
         self.bar = None
@@ -401,9 +439,13 @@ class Progress:
         if not quiet:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=round(scenario.duration_s, 3), unit='s sim', file=sys.stderr,
-                            bar_format='{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}'
-                                       '{postfix}]', mininterval=0.5)
+            total = scenario.duration_s if length_s is None else length_s
+            bounded = math.isfinite(total)
+            self.bar = tqdm(total=round(total, 3) if bounded else None,
+                            unit='s sim', file=sys.stderr,
+                            bar_format=('{l_bar}{bar}| {n:.1f}/{total:.1f} s sim [{elapsed}'
+                                        '{postfix}]') if bounded else
+                            '{n:.1f} s sim [{elapsed}{postfix}]', mininterval=0.5)
 
     def log(self, text, always=False):
         """Print one line on stderr (under the bar; quiet: warnings and ``always`` only)."""

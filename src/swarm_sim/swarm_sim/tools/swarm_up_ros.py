@@ -4,6 +4,8 @@ The graph (one process per node or composed) comes from :func:`swarm_sim.tools.b
 the command line from :mod:`swarm_sim.tools.swarm_up_cli`.
 """
 
+import json
+import math
 import os
 from pathlib import Path
 import signal
@@ -15,6 +17,7 @@ import numpy as np
 
 from swarm_sim.core.arrays import check_ids, MessageError
 from swarm_sim.core.lockstep import ReadyRoster
+from swarm_sim.core.mission import mission_time_limit
 from swarm_sim.core.reward import EpisodeMetrics
 from swarm_sim.core.world import world_arrays
 from swarm_sim.ros.codec import read_swarm_state, stamp_to_seconds
@@ -44,7 +47,7 @@ SIM_DEATH_GRACE_S = 6.0
 class Supervisor:
     """The bring-up's own node: records every state, counts events, knows when it is over."""
 
-    def __init__(self, node, scenario, reward):
+    def __init__(self, node, scenario, reward, length_s=None):
         from diagnostic_msgs.msg import DiagnosticArray
         from rosgraph_msgs.msg import Clock
 
@@ -59,10 +62,16 @@ class Supervisor:
                                       scenario.goal_tolerance, world.obstacle_centres,
                                       world.obstacle_radii)
         self.score_every = max(1, round(scenario.pid_hz / reward.reward_hz))
-        self.max_step = round(scenario.duration_s * scenario.pid_hz)
+        # The longest the episode may run [steps]: the episode length, a mission's limit, or
+        # none (until stopped); it ends at the simulator's EPISODE_END (end_step).
+        length = scenario.duration_s if length_s is None else length_s
+        self.max_step = round(length * scenario.pid_hz) if math.isfinite(length) else None
+        self.end_step = self.max_step
         n = scenario.n_drones
-        self.position = np.full((self.max_step + 1, n, 3), np.nan)
-        self.velocity = np.full((self.max_step + 1, n, 3), np.nan)
+        rows = 1 + (self.max_step if self.max_step is not None else 60 * scenario.pid_hz)
+        self.position = np.full((rows, n, 3), np.nan)
+        self.velocity = np.full((rows, n, 3), np.nan)
+        self.legs = []   # the mission's leg results, from LEG_END events
         self.last_step = -1
         self.clock_s = 0.0   # the simulator's newest /clock [s]
         self.taken = 0       # messages taken so far, of every topic (see _drain)
@@ -97,8 +106,17 @@ class Supervisor:
         node.create_subscription(World, '/swarm/world', self._on_world, qos.LATCHED_READER)
 
     def _on_world(self, msg):
+        from swarm_sim.ros.codec import read_world
+
         self.taken += 1
         self.heard_simulator = True
+        try:
+            world = read_world(msg)
+        except MessageError:
+            self.rejected += 1
+            return
+        if world.version:   # a command changed the goal or the obstacles
+            self.metrics.retarget(world)
 
     def _on_ready(self, msg):
         self.taken += 1
@@ -133,7 +151,8 @@ class Supervisor:
         self.taken += 1
         try:
             state = read_swarm_state(data)
-            if state.step <= self.last_step or state.step > self.max_step:
+            if state.step <= self.last_step or (self.max_step is not None
+                                                and state.step > self.max_step):
                 return
             check_ids(state, self.scenario.n_drones)
         except MessageError:
@@ -145,6 +164,10 @@ class Supervisor:
             self.flight_wall = time.monotonic()
         order = np.argsort(state.ids)
         k = state.step
+        if k >= len(self.position):   # an open-ended run: grow the recording
+            grow = np.full_like(self.position, np.nan)
+            self.position = np.concatenate([self.position, grow])
+            self.velocity = np.concatenate([self.velocity, grow.copy()])
         self.position[k] = state.position[order]
         self.velocity[k] = state.velocity[order]
         flags = state.flags[order]
@@ -174,11 +197,17 @@ class Supervisor:
                 self.late_per_drone[msg.drone_id] += 1
         elif msg.kind == kinds.EPISODE_END:
             self.ended = True
+            self.end_step = int(msg.step)
+        elif msg.kind == kinds.LEG_END:
+            try:
+                self.legs.append(json.loads(msg.detail))
+            except ValueError:
+                self.rejected += 1
 
     @property
     def done(self):
         """True once the episode ended and its last state was recorded."""
-        return self.ended and self.last_step >= self.max_step
+        return self.ended and self.last_step >= self.end_step
 
 
 def _drain(executor, taken, budget_s=1.0):
@@ -267,7 +296,9 @@ def run_ros(args, scenario_file, scenario, model, reward):
     node = rclpy.create_node('swarm_up')
     executor = make_executor(args.executor)
     executor.add_node(node)
-    supervisor = Supervisor(node, scenario, reward)
+    length = math.inf if args.until_stopped else (
+        mission_time_limit(args.legs) if args.legs else None)
+    supervisor = Supervisor(node, scenario, reward, length)
     recorder = None
     if args.record:
         from swarm_sim.ros.recorder import McapRecorder
@@ -292,7 +323,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
     else:
         graph = ProcessGraph(specs, Path(args.output) / 'logs', args.prefixes)
     deaths, restarts, failure, crash = [], [], None, None
-    progress = Progress(scenario, quiet=args.quiet)
+    progress = Progress(scenario, quiet=args.quiet, length_s=length)
     started = time.monotonic()
     startup_limit = startup_limit_s(args, scenario)
 
@@ -490,6 +521,7 @@ def _ros_results(args, scenario, model, supervisor, outcome):
                'contacts': supervisor.metrics.contacts,
                'missing_states': int(np.isnan(supervisor.position[:k + 1, :, 0]).any(axis=1)
                                      .sum()),
+               'legs': supervisor.legs if args.legs else None,
                'completed': failure is None, 'failure': failure}
     t = np.arange(k + 1) / scenario.pid_hz
     return summary, t, supervisor.position[:k + 1], supervisor.velocity[:k + 1]

@@ -121,6 +121,7 @@ class ControllerNode(Node):
         self._states = None         # (stamp_ns, SwarmStateArrays)
         self._world = None          # (stamp_ns, WorldArrays)
         self._last_cmd = None       # (stamp_ns, TwistStamped)
+        self._world_version = None  # of the world the last tick acted on
         state_qos = qos.state_qos(cfg['clock'])
         # raw: the odometry arrives serialized and is decoded with struct (ros/codec.py)
         self.create_subscription(Odometry, 'odom', self._on_odom, state_qos, raw=True)
@@ -223,6 +224,10 @@ class ControllerNode(Node):
         if self._wait_timer is not None:
             self._wait_timer.cancel()
         states, world = self._states[1], self._world[1]
+        if world.version != self._world_version:   # a command changed the goal or obstacles
+            if self._world_version is not None:
+                self.pipeline.new_world()
+            self._world_version = world.version
         # Others whose rotors stopped (no FLAG_ALIVE) are not part of the swarm any more.
         alive = (states.flags & SwarmState.FLAG_ALIVE) > 0
         seen = Observation(states.position[alive], states.velocity[alive], world.goal,

@@ -12,6 +12,11 @@ parameters change at run time::
     ros2 run swarm_sim inject --drone 1 --position-sigma 0.5   # the project's own client
 
 With every sigma, the dropout and the delay at zero it is an exact pass-through.
+
+The world changes when the swarm is commanded (``swarm_sim.ros.commands``): each state names the
+``/swarm/world`` version it was simulated in, and the relay observes it with that version,
+holding the state until that world arrived, so that the view does not depend on which topic
+DDS delivered first.
 """
 
 from dataclasses import replace
@@ -88,7 +93,8 @@ class NoiseRelayNode(Node):
             raise ConfigError(str(error)) from None
         self.channel = NoiseChannel(params, cfg['seed'], self.drone_id)
         self.tick_ns = 1_000_000_000 // cfg['publish_hz']
-        self._world = None
+        self._worlds = {}   # version -> WorldArrays (the newest few)
+        self._held = None   # raw state waiting for its world version
         self._last = None   # (step, states msg, world msg) of the latest publication
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self.lockstep = cfg['clock'] == 'lockstep'
@@ -116,9 +122,22 @@ class NoiseRelayNode(Node):
 
     def _on_world(self, msg):
         try:
-            self._world = read_world(msg)
+            world = read_world(msg)
         except MessageError as error:
-            self.health.reject('/swarm/world', str(error))
+            return self.health.reject('/swarm/world', str(error))
+        if world.version == 0:
+            self._worlds.clear()   # a new episode's world
+        self._worlds[world.version] = world
+        for old in sorted(self._worlds)[:-8]:
+            del self._worlds[old]
+        if self._held is not None:
+            held, self._held = self._held, None
+            self._on_states(held)
+
+    def _world_for(self, version):
+        """Return the world of ``version``: the newest held at or below it (or the oldest)."""
+        known = [v for v in self._worlds if v <= version]
+        return self._worlds[max(known) if known else min(self._worlds)]
 
     @property
     def rejected(self):
@@ -135,13 +154,16 @@ class NoiseRelayNode(Node):
         # that state again when the simulator re-sends it (step 0, until every drone answered).
         skip = t % self.tick_ns if self.lockstep else self._published_ns is not None and \
             t != self._published_ns and t // self.tick_ns == self._published_ns // self.tick_ns
-        if self._world is None or skip:
+        if not self._worlds or skip:
             self.health.fed()
             return
         try:
             truth = read_swarm_state(data)
         except MessageError as error:
             return self.health.reject('/swarm/states', str(error))
+        if truth.world_version > max(self._worlds):
+            self._held = data   # its world is on the way
+            return
         order = self._stamps.check(t)
         if order in StampGate.REJECTED:
             return self.health.reject('/swarm/states', f'stamp {t * 1e-9:.3f} s is {order}')
@@ -158,7 +180,7 @@ class NoiseRelayNode(Node):
             self.world_pub.publish(self._last[2])   # the simulator re-sent this step
             self.states_pub.publish(self._last[1])
             return
-        world = self._world
+        world = self._world_for(truth.world_version)
         obs = self.channel.observe(truth.ids, truth.position, truth.velocity, world.goal,
                                    world.obstacle_centres)
         observed_world = fill_world(World(), truth.time, replace(

@@ -4,6 +4,10 @@ A thin adapter over :class:`swarm_sim.core.pid.DronePid` for one drone (run one 
 ``ros2 run swarm_sim pid_node --ros-args -r __ns:=/drone0``). Every ``odom`` yields one
 ``MotorCommand`` stamped with that state's sim time and step. The horizontal velocity setpoint
 comes from ``cmd_vel``; the altitude is held at the world's flight altitude; the yaw is held.
+When ``/swarm/world`` carries flight plans (``swarm_sim.core.command``: take-off and landing
+commands, a scenario that starts on the ground) the altitude setpoint is the drone's plan at
+each state's sim time: on the ground and once landed the rotors stay off, while taking off or
+landing the drone holds its horizontal position.
 
 In lockstep mode, on controller ticks the PID waits for the ``cmd_vel`` stamped with the tick
 (at most ``cmd_wait_timeout_s`` of wall time, and not at all while ``cmd_vel`` has no publisher;
@@ -40,7 +44,7 @@ from swarm_sim.core.guards import SetpointGuard, StampGate
 from swarm_sim.core.lockstep import CommandWait
 from swarm_sim.core.pid import DronePid
 from swarm_sim.ros import qos
-from swarm_sim.ros.codec import MotorCommandWriter, read_velocity_setpoint
+from swarm_sim.ros.codec import MotorCommandWriter, read_flight_plans, read_velocity_setpoint
 from swarm_sim.ros.health import admit_odometry, Health
 from swarm_sim.ros.lifecycle import run_node
 from swarm_sim.ros.params import (
@@ -89,6 +93,7 @@ class PidNode(Node):
         self.tick_ns = 1_000_000_000 // cfg['ctrl_hz']
         self.pid = DronePid(pid_hz=cfg['pid_hz'])
         self.altitude = cfg['altitude'] or None
+        self.plan = None   # this drone's row of the world's FlightPlans
         self.late = 0
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self.guard = SetpointGuard(cfg['setpoint_timeout_s'], cfg['max_speed'])
@@ -121,6 +126,13 @@ class PidNode(Node):
     def _on_world(self, msg):
         if not self.cfg['altitude'] and np.isfinite(msg.altitude) and msg.altitude > 0:
             self.altitude = float(msg.altitude)
+        try:
+            plans = read_flight_plans(msg)
+        except MessageError as error:
+            return self.health.reject('/swarm/world', str(error))
+        i = self.drone_id
+        self.plan = None if plans is None or i >= len(plans.kind) else type(plans)(
+            *(a[i:i + 1] for a in (plans.kind, plans.t0, plans.t1, plans.z0, plans.z1)))
 
     def _on_cmd(self, msg):
         try:
@@ -237,8 +249,19 @@ class PidNode(Node):
         altitude = self.altitude if self.altitude is not None else float(odom.position[2])
         if self.altitude is None:
             self.altitude = altitude
+        motors = True
+        if self.plan is not None:   # take-off, landing, on the ground
+            t_s = t / 1e9
+            altitude = float(self.plan.altitude(t_s)[0])
+            motors = bool(self.plan.motors_on(t_s)[0])
+            if not self.plan.steers(t_s)[0]:
+                target = (0.0, 0.0)
+            if not motors:
+                self.pid.reset()
         rpm = self.pid.compute(odom.position.tolist(), odom.quaternion.tolist(),
                                odom.velocity.tolist(), target, altitude)
+        if not motors:
+            rpm = [0.0, 0.0, 0.0, 0.0]
         # What the rotors follow: this control period's setpoint, an earlier one (it did not
         # come in time), or the failsafe. The simulator flags it in the state, in sim time.
         if self.guard.holding:

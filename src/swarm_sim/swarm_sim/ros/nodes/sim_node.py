@@ -26,6 +26,14 @@ Clock modes (docs/design.md "Time and lockstep"):
   for it arrived (at most ``first_step_timeout_s``), so that the wall clock starts with every
   drone's controller and PID connected, not while DDS discovery is still under way.
 
+Commands (``swarm_sim.ros.commands``): take-off, landing, goals (``/all/go_to``, ``/swarm/goal``,
+the ``/swarm/fly_to`` action) and obstacles change the world at a step's boundary; each change
+republishes ``/swarm/world`` (version + 1) before the first state simulated in it, which names
+the version. ``mission`` flies a mission file's legs (``swarm_sim.core.mission``) the same way,
+one after the other, publishing each leg's result as a ``LEG_END`` event; the episode ends with
+its last leg. ``until_stopped`` runs until the node is stopped. Ground contacts of drones on the
+ground, taking off or landing are no collisions.
+
 In both modes a drone whose last command is older than ``motor_timeout_s`` of sim time gets its
 rotors stopped (a dead flight stack does not hover). Commands with another drone's id,
 non-finite speeds, a step ahead of the simulator or older than the drone's last command are
@@ -35,6 +43,7 @@ simulator.
 """
 
 from collections import deque
+import json
 import math
 import time
 
@@ -47,12 +56,14 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from swarm_msgs.msg import MotorCommand, NodeReady, SwarmEvent, SwarmState, World
 from swarm_msgs.srv import ResetEpisode
 from swarm_sim.core.arrays import MessageError
+from swarm_sim.core.command import Commander, counts_as_contact
 from swarm_sim.core.lockstep import FLIGHT_STACK, ReadyRoster, StepBarrier, TickMonitor
+from swarm_sim.core.mission import load_mission, mission_time_limit, MissionError, MissionRunner
 from swarm_sim.core.physics import DRONE_DRONE, DRONE_GROUND, SwarmPhysics
-from swarm_sim.core.resources import scenario_path
+from swarm_sim.core.resources import mission_path, scenario_path
 from swarm_sim.core.scenario import load_scenario, MAX_DRONES
-from swarm_sim.core.world import world_arrays
 from swarm_sim.ros import qos
+from swarm_sim.ros.commands import CommandServer
 from swarm_sim.ros.codec import (
     fill_swarm_state,
     fill_world,
@@ -141,6 +152,14 @@ class SimNode(Node):
               'no time from their clocks for control, so a lower rate only coarsens log stamps '
               'and saves every node a callback per step', 0, 10_000),
         Param('gui', False, 'open the PyBullet GUI (needs a display)'),
+        Param('mission', '',
+              'mission YAML to fly (swarm_sim.core.mission): a file path, or the name of one '
+              'installed with swarm_sim; the episode ends with its last leg; empty: none'),
+        Param('until_stopped', False,
+              'run until the node is stopped, ignoring the episode length: command the swarm '
+              'with /all/takeoff, /swarm/fly_to, /swarm/goal, ...'),
+        Param('per_drone_commands', True,
+              'also serve /drone<i>/takeoff and /drone<i>/land (two services per drone)'),
     ]
 
     def __init__(self, **kwargs):
@@ -155,17 +174,23 @@ class SimNode(Node):
         self.n = sc.n_drones
         self.substeps = sc.physics_steps_per_pid
         self.pid_period = 1.0 / sc.pid_hz
-        self.max_step = round(sc.duration_s * sc.pid_hz)
+        self.legs = None
+        if cfg['mission']:
+            try:
+                self.legs = load_mission(mission_path(cfg['mission']))
+            except (FileNotFoundError, MissionError) as error:
+                raise ConfigError(str(error)) from None
+        length = mission_time_limit(self.legs) if self.legs else sc.duration_s
+        self.max_step = None if cfg['until_stopped'] else round(length * sc.pid_hz)
         if cfg['clock_hz'] and sc.pid_hz % cfg['clock_hz']:
             raise ConfigError(f"clock_hz={cfg['clock_hz']} does not divide pid_hz={sc.pid_hz}")
         self.clock_every = sc.pid_hz // cfg['clock_hz'] if cfg['clock_hz'] else 1
         self.physics = SwarmPhysics.from_scenario(sc, gui=cfg['gui'])
-        self.world = world_arrays(sc)
 
         state_qos = qos.state_qos(sc.clock)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', qos.CLOCK)
         self.states_pub = self.create_publisher(SwarmState, '/swarm/states', state_qos)
-        self.world_pub = self.create_publisher(World, '/swarm/world', qos.LATCHED)
+        self.world_pub = self.create_publisher(World, '/swarm/world', qos.WORLD)
         self.events_pub = self.create_publisher(SwarmEvent, '/swarm/events', qos.EVENTS)
         self.odom_pubs = [self.create_publisher(Odometry, f'/drone{i}/odom', state_qos)
                           for i in range(self.n)]
@@ -175,6 +200,7 @@ class SimNode(Node):
                                      lambda data, i=i: self._on_rpm(i, data), qos.COMMAND,
                                      raw=True)
         self.create_service(ResetEpisode, '/swarm/reset', self._on_reset)
+        self.commands = CommandServer(self, per_drone=cfg['per_drone_commands'])
 
         self.ids = np.arange(self.n, dtype=np.int32)
         self.late_inputs = np.zeros(self.n, dtype=np.int64)
@@ -224,8 +250,12 @@ class SimNode(Node):
         self.source = np.zeros(self.n, dtype=np.uint8)   # MotorCommand.SOURCE_* applied
         self.finished = False
         self.barrier.reset(time.monotonic())
-        world = fill_world(World(), 0.0, self.world)
-        self.world_pub.publish(world)
+        self.commander = Commander(self.scenario)
+        self.physics.set_obstacles(self.commander.obstacles)
+        self.mission = None if self.legs is None else MissionRunner(
+            self.legs, self.commander, self.scenario.ctrl_hz)
+        self._world_version = None
+        self._apply_commands()
 
     def _on_reset(self, request, response):
         # The world (drones, obstacles, topics) is built at start-up: a reset restarts the
@@ -239,10 +269,33 @@ class SimNode(Node):
         if request.seed >= 0:
             self.scenario = self.scenario.replace(seed=int(request.seed))
         self._reset_episode()
-        self._event(SwarmEvent.EPISODE_START, detail=f'seed {self.scenario.seed}')
+        self.event(SwarmEvent.EPISODE_START, detail=f'seed {self.scenario.seed}')
         self._publish_state()
         response.success, response.message, response.step = True, 'episode reset', 0
         return response
+
+    @property
+    def now_s(self):
+        """Sim time of the current state [s]."""
+        return self.step * self.pid_period
+
+    def _apply_commands(self):
+        """Apply the queued commands and the mission at the current state; publish the world
+        if they changed it (before the state that names its version)."""
+        t = self.now_s
+        position = self.physics.state().position
+        self.commands.apply(t, position)
+        if self.mission is not None:
+            done = len(self.mission.results)
+            self.mission.update(t, position)
+            for leg in self.mission.results[done:]:
+                self.get_logger().info(f"leg {leg['leg']} {leg['kind']}: {leg['outcome']} "
+                                       f"after {leg['duration_s']:.2f} s")
+                self.event(SwarmEvent.LEG_END, detail=json.dumps(leg))
+        if self.commander.version != self._world_version:
+            self._world_version = self.commander.version
+            self.physics.set_obstacles(self.commander.obstacles)
+            self.world_pub.publish(fill_world(World(), t, self.commander.world))
 
     # -- inputs -----------------------------------------------------------------------------
 
@@ -352,7 +405,7 @@ class SimNode(Node):
             self.get_logger().error(
                 f'not ready within startup_timeout_s={self.startup_timeout_s:g} s: {missing}; '
                 "starting anyway: those drones fly on their PIDs' failsafe")
-        self._event(SwarmEvent.EPISODE_START, detail=detail)
+        self.event(SwarmEvent.EPISODE_START, detail=detail)
         self._publish_state()
 
     def _ready(self):
@@ -373,7 +426,7 @@ class SimNode(Node):
         for i in np.flatnonzero(missing):
             self.late_inputs[i] += 1
             self.health.count('late inputs')
-            self._event(SwarmEvent.LATE_INPUT, int(i),
+            self.event(SwarmEvent.LATE_INPUT, int(i),
                         detail=f'no motor command for step {self.step}')
         stale = (self.step - self.last_command_step) * self.pid_period > \
             self.cfg['motor_timeout_s']
@@ -382,26 +435,40 @@ class SimNode(Node):
         events = self.physics.step(rpm, self.substeps)
         self.step += 1
         self.barrier.advanced(time.monotonic())
+        plans, t = self.commander.plans, self.now_s
+        collided = 0
         for contact in events:
+            if not counts_as_contact(plans, t, contact.kind, contact.a):
+                continue   # on the ground, taking off or landing
             kind = _EVENT_KIND.get(contact.kind, SwarmEvent.COLLISION_DRONE_OBSTACLE)
             self.collided[contact.a] = True
             if contact.kind == DRONE_DRONE:
                 self.collided[contact.b] = True
-            self._event(kind, contact.a, contact.b, detail=contact.kind)
+            collided += contact.kind != DRONE_GROUND
+            if self.mission is not None:
+                self.mission.add_contacts(1)
+            self.event(kind, contact.a, contact.b, detail=contact.kind)
+        self._apply_commands()
         self._publish_state()
-        if self.step >= self.max_step:
+        self.commands.after_state(t, self.physics.state().position, collided > 0)
+        if self.mission is not None and self.mission.finished:
+            self.finished = True
+            self.get_logger().info(f'mission complete: {len(self.mission.results)} legs')
+            self.event(SwarmEvent.EPISODE_END, detail='mission complete')
+        elif self.max_step is not None and self.step >= self.max_step:
             self.finished = True
             c = self.health.counters
             self.get_logger().info(
                 f'episode ended: {self.step} steps, late inputs {c["late inputs"]}, missed '
                 f'periods {c["missed periods"]}, rejected commands {self.health.rejected}')
-            self._event(SwarmEvent.EPISODE_END,
+            self.event(SwarmEvent.EPISODE_END,
                         detail=f'time limit {self.scenario.duration_s:g} s; late inputs '
                                f'{int(self.late_inputs.sum())}')
 
     # -- outputs ----------------------------------------------------------------------------
 
-    def _event(self, kind, drone_id=-1, other_id=-1, detail=''):
+    def event(self, kind, drone_id=-1, other_id=-1, detail=''):
+        """Publish one ``SwarmEvent`` stamped with the current step."""
         msg = SwarmEvent(step=self.step, kind=kind, drone_id=int(drone_id),
                          other_id=int(other_id), detail=detail)
         seconds_to_stamp(msg.header.stamp, self.step * self.pid_period)
@@ -410,11 +477,13 @@ class SimNode(Node):
     def _publish_state(self):
         state = self.physics.state()
         t = self.step * self.pid_period
-        planar = np.linalg.norm(state.position[:, :2] - self.world.goal[:2], axis=1)
-        newly = (planar <= self.scenario.goal_tolerance) & ~self.at_goal
-        self.at_goal |= planar <= self.scenario.goal_tolerance
+        world = self.commander.world
+        planar = np.linalg.norm(state.position[:, :2] - world.goal[:2], axis=1)
+        inside = planar <= world.goal_tolerance
+        newly = inside & ~self.at_goal
+        self.at_goal = inside if world.version else self.at_goal | inside
         for i in np.flatnonzero(newly):
-            self._event(SwarmEvent.GOAL_REACHED, int(i), detail=f'{planar[i]:.3f} m')
+            self.event(SwarmEvent.GOAL_REACHED, int(i), detail=f'{planar[i]:.3f} m')
         if self.step % self.clock_every == 0:
             clock = ClockMsg()
             seconds_to_stamp(clock.clock, t)
@@ -431,7 +500,8 @@ class SimNode(Node):
                  | SwarmState.FLAG_LATE_SETPOINT * (self.source == MotorCommand.SOURCE_LATE)
                  .astype(np.uint8))
         msg = fill_swarm_state(SwarmState(), self.step, t, self.ids, state.position,
-                               state.velocity, flags, state.quaternion)
+                               state.velocity, flags, state.quaternion,
+                               world_version=self.commander.version)
         self.states_pub.publish(msg)
         pos, quat, vel, ang = (a.tolist() for a in (state.position, state.quaternion,
                                                     state.velocity, state.angular_velocity))
