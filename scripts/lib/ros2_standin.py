@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Stand-in for the `ros2` command: `run`, `pkg`, `topic`, `node` and `param`.
+"""Stand-in for the `ros2` command: `run`, `pkg`, `topic`, `node`, `param`, `service`, `action`.
 
 ros2cli is not installable from the wheels this workspace uses, so `scripts/lib/env.sh` puts this
 file into the venv as `ros2` when no real `ros2` exists. On a full ROS 2 install the real
@@ -11,6 +11,10 @@ file into the venv as `ros2` when no real `ros2` exists. On a full ROS 2 install
 - ``ros2 topic list|info|echo|hz``, ``ros2 node list|info`` and ``ros2 param list|get|set`` are
   built on rclpy (and on rosidl_runtime_py where it is installed, with an equivalent of its
   ``message_to_yaml`` below where it is not) and print what ros2cli prints.
+- ``ros2 topic pub``, ``ros2 service call`` and ``ros2 action send_goal [--feedback]`` take the
+  message's values as YAML, as ros2cli does (``"{height: 0.5, duration: 2.0}"``), and print what
+  ros2cli prints: the request, the response; the goal, its id, the feedback, the result and its
+  status.
 
 There is no daemon: each graph verb starts a hidden node of its own (``_ros2cli_standin_<pid>``)
 and discovers the graph itself. The list verbs and ``topic info`` wait ``--spin-time`` (3 s):
@@ -1019,6 +1023,195 @@ def _add_topic_parser(verbs):
                          '2 came')
     _add_spin_time(hz, 'the topic to appear before subscribing')
 
+    pub = _verb(topic_verbs, 'pub', cmd_topic_pub, 'publish a message on a topic',
+                'Publish a message (its values as YAML) at --rate until Ctrl-C, or --once, or '
+                '--times N.',
+                epilog="example: ros2 topic pub --once /swarm/goal geometry_msgs/msg/PointStamped "
+                       "'{header: {frame_id: world}, point: {x: 2.0, y: 1.0}}'")
+    pub.add_argument('topic_name', help="name of the ROS topic to publish to (e.g. '/chatter')")
+    pub.add_argument('message_type', help="type of the ROS message (e.g. 'std_msgs/msg/String')")
+    pub.add_argument('values', nargs='?', default='{}', help='values of the message as YAML')
+    pub.add_argument('-r', '--rate', type=_positive_float, default=1.0, metavar='N',
+                     help='publishing rate in Hz (default: %(default)s)')
+    pub.add_argument('-1', '--once', action='store_true', help='publish one message and exit')
+    pub.add_argument('-t', '--times', type=_positive_int, default=None, metavar='N',
+                     help='publish N messages and exit')
+    pub.add_argument('--qos-depth', type=_positive_int, default=10, metavar='N',
+                     help='queue size of the (reliable, volatile) publisher (default: '
+                          '%(default)s)')
+    _add_spin_time(pub, 'a subscriber to match before the first message (--once, --times)')
+
+
+def _fill(msg, values, where):
+    """Set the fields of message ``msg`` from the YAML mapping ``values`` (ros2cli's rules)."""
+    if values is None:
+        return msg
+    if not isinstance(values, dict):
+        raise CliError(f'{where}: the values must be a YAML mapping such as "{{x: 1.0}}", got '
+                       f'{values!r}')
+    fields = msg.get_fields_and_field_types()
+    for name, value in values.items():
+        if name not in fields:
+            raise CliError(f"{where}: {type(msg).__name__} has no field '{name}' (it has: "
+                           f"{', '.join(fields)})")
+        current = getattr(msg, name)
+        try:
+            if _is_message(current):
+                _fill(current, value, f'{where}.{name}')
+            else:
+                setattr(msg, name, type(current)(value) if isinstance(current, (int, float, str))
+                        and not isinstance(current, bool) else value)
+        except (TypeError, ValueError, AssertionError) as error:
+            raise CliError(f'{where}.{name}: cannot take {value!r}: {error}') from None
+    return msg
+
+
+def _values(text, where):
+    import yaml
+
+    try:
+        return yaml.safe_load(text) if text else None
+    except yaml.YAMLError as error:
+        raise CliError(f'{where}: the values are not valid YAML: {" ".join(str(error).split())}') \
+            from None
+
+
+def _interface_class(type_name, kind):
+    """Return the class of ``PACKAGE/srv/NAME`` or ``PACKAGE/action/NAME``; CliError if none."""
+    import importlib
+
+    parts = type_name.split('/')
+    if len(parts) == 2:
+        parts.insert(1, kind)
+    if len(parts) != 3 or parts[1] != kind or not all(parts):
+        raise CliError(f"'{type_name}' is not a {kind} type (expected PACKAGE/{kind}/NAME)")
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.{parts[1]}'), parts[2])
+    except (AttributeError, ImportError):
+        raise CliError(f"unknown {kind} type '{type_name}' (expected PACKAGE/{kind}/NAME of a "
+                       'built and sourced package)') from None
+
+
+def cmd_topic_pub(args):
+    """``ros2 topic pub TOPIC TYPE VALUES``: publish at ``--rate``, ``--once`` or ``--times``."""
+    from rclpy.qos import QoSProfile
+
+    cls = message_class(args.message_type)
+    msg = _fill(cls(), _values(args.values, 'values'), 'values')
+    times = 1 if args.once else args.times
+    with Session() as session:
+        pub = session.node.create_publisher(cls, _topic_name(args.topic_name),
+                                            QoSProfile(depth=args.qos_depth))
+        print('publisher: beginning loop')
+        if times:   # as ros2cli's --wait-matching-subscriptions 1 with --once / --times
+            session.spin_until(lambda: pub.get_subscription_count() > 0, args.spin_time)
+        count = 0
+        while not session.stopped and (times is None or count < times):
+            count += 1
+            print(f'publishing #{count}: {msg!r}\n')
+            pub.publish(msg)
+            session.spin_for(1.0 / args.rate if times is None or count < times else 0.5)
+    return 0
+
+
+def cmd_service_call(args):
+    """``ros2 service call SERVICE TYPE VALUES``: one request, its response."""
+    cls = _interface_class(args.service_type, 'srv')
+    request = _fill(cls.Request(), _values(args.values, 'values'), 'values')
+    with Session() as session:
+        client = session.node.create_client(cls, args.service_name)
+        print('waiting for service to become available...')
+        if not session.spin_until(client.service_is_ready, args.timeout):
+            raise CliError(f"service '{args.service_name}' is not available after "
+                           f'{args.timeout:g} s')
+        print(f'requester: making request: {request!r}\n')
+        future = client.call_async(request)
+        if not session.spin_until(future.done, args.timeout):
+            raise CliError(f"service '{args.service_name}' did not answer within "
+                           f'{args.timeout:g} s')
+        print(f'response:\n{future.result()!r}\n')
+    return 0
+
+
+_GOAL_STATUS = {1: 'ACCEPTED', 2: 'EXECUTING', 3: 'CANCELING', 4: 'SUCCEEDED', 5: 'CANCELED',
+                6: 'ABORTED'}
+
+
+def cmd_action_send_goal(args):
+    """``ros2 action send_goal ACTION TYPE VALUES [--feedback]``: a goal, to its result."""
+    from rclpy.action import ActionClient
+
+    cls = _interface_class(args.action_type, 'action')
+    goal = _fill(cls.Goal(), _values(args.values, 'values'), 'values')
+    with Session() as session:
+        client = ActionClient(session.node, cls, args.action_name)
+        print('Waiting for an action server to become available...')
+        if not session.spin_until(client.server_is_ready, args.timeout):
+            raise CliError(f"action server '{args.action_name}' is not available after "
+                           f'{args.timeout:g} s')
+        print(f'Sending goal:\n     {_indent(message_to_yaml(goal))}\n')
+
+        def on_feedback(msg):
+            print(f'Feedback:\n    {_indent(message_to_yaml(msg.feedback))}\n', flush=True)
+
+        sent = client.send_goal_async(goal, feedback_callback=on_feedback if args.feedback
+                                      else None)
+        session.spin_until(sent.done, args.timeout)
+        handle = sent.result() if sent.done() else None
+        if handle is None or not handle.accepted:
+            raise CliError('Goal was rejected.')
+        print(f"Goal accepted with ID: {bytes(handle.goal_id.uuid).hex()}\n")
+        result = handle.get_result_async()
+        try:
+            session.spin_until(result.done, float('inf'))
+        except KeyboardInterrupt:   # Ctrl-C cancels the goal, as ros2cli does
+            cancel = handle.cancel_goal_async()
+            session.stopped = False
+            session.spin_until(lambda: cancel.done() and result.done(), args.timeout)
+            if not result.done():
+                return 1
+        response = result.result()
+        print(f'Result:\n    {_indent(message_to_yaml(response.result))}\n')
+        print(f'Goal finished with status: {_GOAL_STATUS.get(response.status, response.status)}')
+    return 0
+
+
+def _indent(text, spaces=4):
+    return text.rstrip('\n').replace('\n', '\n' + ' ' * spaces)
+
+
+def _add_call_parsers(verbs):
+    service = verbs.add_parser('service', help='call services',
+                               description='Various service related sub-commands.')
+    service_verbs = service.add_subparsers(dest='service_command', metavar='COMMAND',
+                                           required=True)
+    call = _verb(service_verbs, 'call', cmd_service_call, 'call a service',
+                 'Call a service: prints the request and the response.',
+                 epilog="example: ros2 service call /all/takeoff swarm_msgs/srv/Takeoff "
+                        "'{height: 0.5, duration: 2.0}'")
+    call.add_argument('service_name', help="name of the ROS service (e.g. '/all/takeoff')")
+    call.add_argument('service_type', help="type of the service (e.g. 'swarm_msgs/srv/Takeoff')")
+    call.add_argument('values', nargs='?', default='{}',
+                      help='values of the request as YAML (e.g. "{height: 0.5}")')
+    call.add_argument('--timeout', type=_positive_float, default=WAIT_S, metavar='S',
+                      help='(stand-in) wait at most S seconds for the service, and as long for '
+                           'its answer (default: %(default)s)')
+
+    action = verbs.add_parser('action', help='send goals to actions',
+                              description='Various action related sub-commands.')
+    action_verbs = action.add_subparsers(dest='action_command', metavar='COMMAND', required=True)
+    send = _verb(action_verbs, 'send_goal', cmd_action_send_goal, 'send a goal to an action',
+                 'Send a goal and wait for its result (Ctrl-C cancels it).',
+                 epilog="example: ros2 action send_goal /swarm/fly_to swarm_msgs/action/FlyTo "
+                        "'{goal: {x: 2.0, y: 1.0}}' --feedback")
+    send.add_argument('action_name', help="name of the ROS action (e.g. '/swarm/fly_to')")
+    send.add_argument('action_type', help="type of the action (e.g. 'swarm_msgs/action/FlyTo')")
+    send.add_argument('values', nargs='?', default='{}', help='values of the goal as YAML')
+    send.add_argument('-f', '--feedback', action='store_true', help='echo the feedback')
+    send.add_argument('--timeout', type=_positive_float, default=WAIT_S, metavar='S',
+                      help='(stand-in) wait at most S seconds for the action server and for the '
+                           'goal to be accepted (default: %(default)s)')
+
 
 def _add_node_parser(verbs):
     node = verbs.add_parser('node', help='list and inspect nodes',
@@ -1090,7 +1283,8 @@ def build_parser():
     """Return the argument parser of the stand-in."""
     parser = argparse.ArgumentParser(
         prog='ros2',
-        description="Stand-in for ros2cli with the verbs run, pkg, topic, node and param (this "
+        description="Stand-in for ros2cli with the verbs run, pkg, topic, node, param, service "
+                    "and action (this "
                     "workspace's venv has no ros2cli). A real ROS 2 install replaces it.")
     verbs = parser.add_subparsers(dest='verb', metavar='VERB')
     run = verbs.add_parser('run', help='run an executable of a package',
@@ -1110,6 +1304,7 @@ def build_parser():
     _add_topic_parser(verbs)
     _add_node_parser(verbs)
     _add_param_parser(verbs)
+    _add_call_parsers(verbs)
     return parser
 
 

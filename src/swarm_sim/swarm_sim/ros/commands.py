@@ -209,7 +209,7 @@ class CommandServer:
             flight['start'] = flight['next_feedback'] = t_s
         world = self.node.commander.world
         distance = np.linalg.norm(position[:, :2] - world.goal[:2], axis=1)
-        elapsed = t_s - flight['start']
+        elapsed = round(t_s - flight['start'], 6)
         at_goal = int((distance <= world.goal_tolerance).sum())
         flight['summary'] = {'elapsed_s': elapsed, 'at_goal': at_goal,
                              'farthest_m': float(distance.max())}

@@ -403,6 +403,10 @@ def run_ros(args, scenario_file, scenario, model, reward):
         crash = error
         failure = f'swarm_up failed: {error!r}'
     ended = time.monotonic()
+    if args.until_stopped and crash is None and failure is not None and \
+            failure.startswith('interrupted'):
+        failure = None   # Ctrl-C (or SIGTERM) is how an open-ended run ends
+        progress.log('stopped: writing the run folder', always=True)
     progress.close()
     status = 1
     teardown = Teardown(urgent=interrupted.since(interrupted.count))
