@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from swarm_sim.core.command import Commander, counts_as_contact
-from swarm_sim.core.guards import SetpointGuard
+from swarm_sim.core.guards import PlanHold, SetpointGuard
 from swarm_sim.core.mission import mission_time_limit, MissionRunner
 from swarm_sim.core.noise import NoiseChannel, Observation
 from swarm_sim.core.physics import DRONE_DRONE, SwarmPhysics
@@ -94,6 +94,7 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
     flying = [i for i in ids if i not in dead_controllers]
     flying_pipelines = [pipelines[i] for i in flying]
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
+    holds = [PlanHold() for _ in ids]
     pids = (VelocityPid(n, pid_hz=sc.pid_hz) if loop.batched else
             [DronePid(pid_hz=sc.pid_hz) for _ in ids])
     metrics = EpisodeMetrics(reward, ids, world.goal, sc.goal_tolerance,
@@ -138,9 +139,9 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
             plans = commander.plans
             steers, on = plans.steers(t_s), plans.motors_on(t_s)
             altitude = plans.altitude(t_s)
-            targets = [guards[i].target(t_ns, state.position[i, :2]) for i in ids]
-            targets = [v if steers[i] else (0.0, 0.0)   # taking off, landing: hold x, y
-                       for i, v in zip(ids, targets, strict=True)]
+            targets = [holds[i].target(steers[i], guards[i].target(t_ns, state.position[i, :2]),
+                                       state.position[i, :2])   # taking off, landing: hold
+                       for i in ids]
             if loop.batched:
                 pids.reset(~on)
                 rpm = pids.compute(state, np.array(targets), altitude)

@@ -63,6 +63,26 @@ class SetpointGuard:
         return clip_speed(HOLD_GAIN * (self.hold - position_xy[:2]), HOLD_MAX_SPEED)
 
 
+class PlanHold:
+    """Holds a drone's horizontal position while it takes off or lands (it does not steer).
+
+    The point held is where the drone was on the first PID step it stopped steering; it is
+    forgotten once the drone steers again. Its target is the failsafe's hover-in-place.
+    """
+
+    def __init__(self):
+        self.hold = None   # (2,) [m]
+
+    def target(self, steers, velocity, position_xy):
+        """Return the velocity target (2,) [m/s]: ``velocity`` while ``steers``, else the hold."""
+        if steers:
+            self.hold = None
+            return velocity
+        if self.hold is None:
+            self.hold = np.array(position_xy[:2], dtype=float)
+        return clip_speed(HOLD_GAIN * (self.hold - position_xy[:2]), HOLD_MAX_SPEED)
+
+
 class StampGate:
     """Orders the stamps of one input stream: in order, a duplicate, a new episode, or rejected.
 

@@ -7,7 +7,7 @@ comes from ``cmd_vel``; the altitude is held at the world's flight altitude; the
 When ``/swarm/world`` carries flight plans (``swarm_sim.core.command``: take-off and landing
 commands, a scenario that starts on the ground) the altitude setpoint is the drone's plan at
 each state's sim time: on the ground and once landed the rotors stay off, while taking off or
-landing the drone holds its horizontal position.
+landing the drone holds its horizontal position (where it was when the ramp began).
 
 In lockstep mode, on controller ticks the PID waits for the ``cmd_vel`` stamped with the tick
 (at most ``cmd_wait_timeout_s`` of wall time, and not at all while ``cmd_vel`` has no publisher;
@@ -40,7 +40,7 @@ from rclpy.node import Node
 
 from swarm_msgs.msg import MotorCommand, World
 from swarm_sim.core.arrays import MessageError
-from swarm_sim.core.guards import SetpointGuard, StampGate
+from swarm_sim.core.guards import PlanHold, SetpointGuard, StampGate
 from swarm_sim.core.lockstep import CommandWait
 from swarm_sim.core.pid import DronePid
 from swarm_sim.ros import qos
@@ -94,6 +94,7 @@ class PidNode(Node):
         self.pid = DronePid(pid_hz=cfg['pid_hz'])
         self.altitude = cfg['altitude'] or None
         self.plan = None   # this drone's row of the world's FlightPlans
+        self.plan_hold = PlanHold()   # holds x, y while taking off and landing
         self.late = 0
         self._stamps = StampGate(1_000_000_000, 1_000_000_000 // cfg['pid_hz'])
         self.guard = SetpointGuard(cfg['setpoint_timeout_s'], cfg['max_speed'])
@@ -210,6 +211,7 @@ class PidNode(Node):
         self._stamps.newest = t
         self.wait.answered()
         self.pid.reset()
+        self.plan_hold = PlanHold()
         if self.guard.setpoint is not None and self.guard.setpoint[0] > t:
             self.guard = SetpointGuard(self.cfg['setpoint_timeout_s'], self.cfg['max_speed'])
         self._last = self._pending = None
@@ -254,8 +256,8 @@ class PidNode(Node):
             t_s = t / 1e9
             altitude = float(self.plan.altitude(t_s)[0])
             motors = bool(self.plan.motors_on(t_s)[0])
-            if not self.plan.steers(t_s)[0]:
-                target = (0.0, 0.0)
+            target = self.plan_hold.target(bool(self.plan.steers(t_s)[0]), target,
+                                           odom.position[:2])
             if not motors:
                 self.pid.reset()
         rpm = self.pid.compute(odom.position.tolist(), odom.quaternion.tolist(),
