@@ -29,10 +29,10 @@ class Client:
     """The test's node: command clients, and what it hears of the swarm."""
 
     def __init__(self, context, executor):
+        from geometry_msgs.msg import PointStamped
         import rclpy
         from rclpy.action import ActionClient
 
-        from geometry_msgs.msg import PointStamped
         from swarm_msgs.action import FlyTo
         from swarm_msgs.msg import MotorCommand, SwarmEvent, SwarmState, World
         from swarm_msgs.srv import AddObstacle, Land, RemoveObstacle, Takeoff

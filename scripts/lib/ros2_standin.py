@@ -1160,7 +1160,7 @@ def cmd_action_send_goal(args):
         handle = sent.result() if sent.done() else None
         if handle is None or not handle.accepted:
             raise CliError('Goal was rejected.')
-        print(f"Goal accepted with ID: {bytes(handle.goal_id.uuid).hex()}\n")
+        print(f'Goal accepted with ID: {bytes(handle.goal_id.uuid).hex()}\n')
         result = handle.get_result_async()
         try:
             session.spin_until(result.done, float('inf'))

@@ -108,7 +108,8 @@ class FlightPlans:
 
 def counts_as_contact(plans, t_s, kind, drone):
     """Whether a contact of ``kind`` for ``drone`` is a collision: not a ground contact of a
-    drone on the ground, taking off or landing."""
+    drone on the ground, taking off or landing.
+    """
     return kind != 'drone_ground' or int(plans.phase(t_s)[drone]) == FLYING
 
 

@@ -126,7 +126,7 @@ def _checked(kind, args, at):
         value = out['tolerance']
         if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                 not math.isfinite(value) or value < 0:
-            raise MissionError(f'{at}.tolerance: must be a radius >= 0 [m] (0: the world\'s), '
+            raise MissionError(f"{at}.tolerance: must be a radius >= 0 [m] (0: the world's), "
                                f'got {value!r}')
         out['tolerance'] = float(value)
     for key, sizes in (('goal', (2,)), ('centre', (2, 3))):

@@ -77,7 +77,8 @@ class ObservationFilter:
 
     def forget_world(self):
         """Forget the goal's and the obstacles' estimates (the world changed: a new goal, an
-        obstacle added or removed); the other drones' tracks stay."""
+        obstacle added or removed); the other drones' tracks stay.
+        """
         self._static = None
 
     def position_std(self):

@@ -201,7 +201,8 @@ class CommandServer:
 
     def after_state(self, t_s, position, contact):
         """Report on the fly_to goal in flight after the state of ``t_s``; ``contact``: a drone
-        touched another or an obstacle in the step that led to it."""
+        touched another or an obstacle in the step that led to it.
+        """
         flight = self._flight
         if flight is None or flight['handle'] is None or self._queue:
             return   # not accepted yet, or its go_to not applied yet

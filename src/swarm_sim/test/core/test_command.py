@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from swarm_sim.core.command import (
-    CommandError,
     Commander,
+    CommandError,
     FLYING,
     GROUND,
     GROUND_Z,

@@ -63,7 +63,6 @@ from swarm_sim.core.physics import DRONE_DRONE, DRONE_GROUND, SwarmPhysics
 from swarm_sim.core.resources import mission_path, scenario_path
 from swarm_sim.core.scenario import load_scenario, MAX_DRONES
 from swarm_sim.ros import qos
-from swarm_sim.ros.commands import CommandServer
 from swarm_sim.ros.codec import (
     fill_swarm_state,
     fill_world,
@@ -72,6 +71,7 @@ from swarm_sim.ros.codec import (
     seconds_to_stamp,
     stamp_to_ns,
 )
+from swarm_sim.ros.commands import CommandServer
 from swarm_sim.ros.health import Health
 from swarm_sim.ros.lifecycle import run_node
 from swarm_sim.ros.params import ConfigError, declare, Param
@@ -281,7 +281,8 @@ class SimNode(Node):
 
     def _apply_commands(self):
         """Apply the queued commands and the mission at the current state; publish the world
-        if they changed it (before the state that names its version)."""
+        if they changed it (before the state that names its version).
+        """
         t = self.now_s
         position = self.physics.state().position
         self.commands.apply(t, position)
