@@ -169,8 +169,8 @@ def test_the_swarm_takes_off_flies_to_goals_around_obstacles_and_lands_on_comman
     assert result.outcome == t['FlyTo'].Result.ARRIVED, result.message
     assert result.at_goal == N and result.farthest_m <= 0.75
     assert len(feedback) >= math.floor(result.elapsed_s) and feedback[0].n_drones == N
-    assert all(b.elapsed_s - a.elapsed_s == pytest.approx(1.0) for a, b in zip(feedback,
-                                                                              feedback[1:]))
+    assert all(b.elapsed_s - a.elapsed_s == pytest.approx(1.0)
+               for a, b in zip(feedback, feedback[1:], strict=False))
 
     # A goal on the topic reaches every controller on its next tick (lockstep): every drone's
     # observed_world stamped at the first tick at or after the command's step has it.

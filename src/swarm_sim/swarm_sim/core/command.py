@@ -107,8 +107,9 @@ class FlightPlans:
 
 
 def counts_as_contact(plans, t_s, kind, drone):
-    """Whether a contact of ``kind`` for ``drone`` is a collision: not a ground contact of a
-    drone on the ground, taking off or landing.
+    """Whether a contact of ``kind`` for ``drone`` at ``t_s`` is a collision.
+
+    A ground contact of a drone on the ground, taking off or landing is none.
     """
     return kind != 'drone_ground' or int(plans.phase(t_s)[drone]) == FLYING
 

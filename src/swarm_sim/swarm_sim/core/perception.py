@@ -76,8 +76,9 @@ class ObservationFilter:
         self._static = None           # goal + obstacles: ((S, 2) estimate, (S, 2) variance)
 
     def forget_world(self):
-        """Forget the goal's and the obstacles' estimates (the world changed: a new goal, an
-        obstacle added or removed); the other drones' tracks stay.
+        """Forget the goal's and the obstacles' estimates; the other drones' tracks stay.
+
+        For a world that changed: a new goal, an obstacle added or removed.
         """
         self._static = None
 

@@ -89,7 +89,7 @@ class DronePipeline:
         self._view = None
 
     def new_world(self):
-        """The world changed (goal, obstacles): estimate it afresh from the next observation."""
+        """Estimate the world afresh from the next observation (its goal or obstacles changed)."""
         self.filter.forget_world()
 
     def perceive(self, t_s, own, ids, observation, obstacle_radii):

@@ -153,7 +153,8 @@ class CommandServer:
         if not (math.isfinite(timeout) and timeout > 0):
             self.node.get_logger().warning(f'fly_to rejected: timeout {timeout} s')
             return GoalResponse.REJECT
-        error = self._submit(f'fly_to [{goal[0]:g}, {goal[1]:g}]', lambda c, *_: c.go_to(goal, tol))
+        error = self._submit(f'fly_to [{goal[0]:g}, {goal[1]:g}]',
+                             lambda c, *_: c.go_to(goal, tol))
         if error is not None:
             return GoalResponse.REJECT
         self._preempt('a new fly_to goal')
@@ -200,8 +201,9 @@ class CommandServer:
             node.event(SwarmEvent.COMMAND, detail=description)
 
     def after_state(self, t_s, position, contact):
-        """Report on the fly_to goal in flight after the state of ``t_s``; ``contact``: a drone
-        touched another or an obstacle in the step that led to it.
+        """Report on the fly_to goal in flight after the state of ``t_s``.
+
+        ``contact``: a drone touched another or an obstacle in the step that led to it.
         """
         flight = self._flight
         if flight is None or flight['handle'] is None or self._queue:

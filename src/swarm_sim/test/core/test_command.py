@@ -1,4 +1,4 @@
-"""Commands and missions without ROS: flight plans, the commander's checks, mission files, fly()."""
+"""Commands and missions without ROS: flight plans, the commander's checks, missions, fly()."""
 
 import math
 

@@ -280,8 +280,9 @@ class SimNode(Node):
         return self.step * self.pid_period
 
     def _apply_commands(self):
-        """Apply the queued commands and the mission at the current state; publish the world
-        if they changed it (before the state that names its version).
+        """Apply the queued commands and the mission at the current state.
+
+        Publishes the world if they changed it, before the state that names its version.
         """
         t = self.now_s
         position = self.physics.state().position
