@@ -151,3 +151,96 @@ def generate_scenario(seed: int, n_drones=None) -> Scenario:
         arena=((float(low[0]), float(high[0])), (float(low[1]), float(high[1])),
                (0.0, float(math.ceil(top)))),
         seed=int(seed) % (2 ** 31), duration_s=DURATION_S)
+
+
+#: Generated missions (:func:`generate_mission`): drones, legs between take-off and landing.
+MISSION_DRONES = (3, 8)
+MISSION_LEGS = (3, 6)             # the legs between take-off and landing
+MISSION_BOX = ((-3.0, 3.0), (-3.0, 3.0))   # [m] where goals lie
+MISSION_HOP = 2.0                 # [m] least distance from one goal to the next
+MISSION_OBSTACLE_RADIUS = (0.2, 0.4)   # [m]
+MISSION_OBSTACLE_CLEARANCE = 1.0  # [m] obstacle surface to a goal's tolerance circle
+MISSION_SPEED = 0.5               # [m/s] a go_to's timeout: 10 s + its distance at this speed
+
+
+def generate_mission(seed: int):
+    """Return ``(scenario, legs)``: the procedural mission of ``seed``, from its rng alone.
+
+    3 to 8 drones stand on the ground in the formation of :func:`generate_scenario` around the
+    arena's centre, at a flight altitude of 0.4 to 0.8 m, with no obstacle. The mission takes
+    off, flies 3 to 6 legs and lands: each leg a ``go_to`` (a goal anywhere in a 6 m x 6 m box,
+    at least 2 m from the last one, clear of the obstacles; timeout 10 s + 2 s per metre), an
+    ``add_obstacle`` (a cylinder or a sphere of radius 0.2 to 0.4 m on the way from the last
+    goal to the next, 40-60 % of the way and up to 0.5 m to a side, clear of both goals' circles
+    by 1 m) or a ``hold`` of 1 to 3 s; the first leg is a go_to and an obstacle is always
+    followed by one.
+    """
+    from swarm_sim.core.mission import parse_mission
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(MISSION_DRONES[0], MISSION_DRONES[1] + 1))
+    altitude = float(rng.uniform(0.4, 0.8))
+    tolerance = goal_tolerance(n)
+    starts = _formation(rng, n)
+    count = int(rng.integers(MISSION_LEGS[0], MISSION_LEGS[1] + 1))
+    kinds = ['go_to']
+    while len(kinds) < count:
+        kind = str(rng.choice(['go_to', 'add_obstacle', 'hold'], p=[0.55, 0.25, 0.2]))
+        if kind == 'add_obstacle' and len(kinds) == count - 1:
+            kind = 'go_to'   # an obstacle is always followed by a go_to that meets it
+        kinds.append(kind)
+    legs = [{'takeoff': {'height': round(altitude, 3), 'duration': 2.0}}]
+    here, obstacles = starts.mean(axis=0), []
+    goals = []
+    for _ in range(kinds.count('go_to')):
+        for _ in range(_TRIES):
+            goal = np.array([rng.uniform(*MISSION_BOX[0]), rng.uniform(*MISSION_BOX[1])])
+            if np.linalg.norm(goal - (goals[-1] if goals else here)) >= MISSION_HOP:
+                break
+        goals.append(goal)
+    pending = iter(goals)
+    for i, kind in enumerate(kinds):
+        if kind == 'go_to':
+            goal = next(pending)
+            legs.append({'go_to': {'goal': [round(float(v), 3) for v in goal],
+                                   'timeout': round(10.0 + np.linalg.norm(goal - here)
+                                                    / MISSION_SPEED, 1)}})
+            here = goal
+        elif kind == 'hold':
+            legs.append({'hold': {'duration': round(float(rng.uniform(1.0, 3.0)), 1)}})
+        else:
+            ahead = goals[kinds[:i].count('go_to')]
+            placed = _mission_obstacle(rng, here, ahead, tolerance, altitude)
+            if placed is not None:
+                legs.append({'add_obstacle': placed})
+                obstacles.append(placed)
+    legs.append({'land': {'duration': 3.0}})
+    span = 3.0 + ARENA_MARGIN
+    scenario = Scenario(
+        name=f'mission-{seed}', n_drones=n,
+        start_positions=tuple((float(x), float(y)) for x, y in starts), altitude=altitude,
+        goal=(float(starts[:, 0].mean()), float(starts[:, 1].mean())),
+        goal_tolerance=tolerance, start_on_ground=True,
+        arena=((-span, span), (-span, span), (0.0, 3.0)), seed=int(seed) % (2 ** 31),
+        duration_s=DURATION_S)
+    return scenario, parse_mission({'mission': legs}, f'mission {seed}')
+
+
+def _mission_obstacle(rng, here, ahead, tolerance, altitude):
+    """Return an add_obstacle leg's arguments on the way from ``here`` to ``ahead``, or None."""
+    way = ahead - here
+    side = np.array([-way[1], way[0]]) / max(np.linalg.norm(way), 1e-9)
+    for _ in range(_TRIES):
+        radius = float(rng.uniform(*MISSION_OBSTACLE_RADIUS))
+        xy = here + rng.uniform(0.4, 0.6) * way + rng.uniform(-0.5, 0.5) * side
+        clear = radius + tolerance + MISSION_OBSTACLE_CLEARANCE
+        if np.linalg.norm(xy - here) >= clear and np.linalg.norm(xy - ahead) >= clear:
+            shape = 'cylinder' if rng.random() < 0.5 else 'sphere'
+            leg = {'shape': shape, 'centre': [round(float(v), 3) for v in xy],
+                   'radius': round(radius, 3)}
+            if shape == 'cylinder':
+                leg['height'] = round(2.0 * altitude + 0.5, 3)
+            else:
+                leg['centre'].append(round(altitude, 3))
+            return leg
+    return None

@@ -5,6 +5,9 @@ trials each, the noise injected through each drone's relay (thesis Figure 4.3). 
 controllers fly N = 5..9 drones (and the scaled model further; Figures 4.1 / 4.2). Trial t uses
 seed ``seed + t`` for every controller and sigma, so controllers meet the same noise draws.
 
+``missions``: every controller flies the same generated missions (take-off, goals, obstacles
+that appear, holds, landing; :mod:`swarm_sim.tools.experiment.missions`).
+
 ``generalization``: every controller flies the same E procedural scenarios
 (:mod:`swarm_sim.core.procedural`: 3-12 drones, 0-3 obstacles, any goal and approach direction),
 one per seed of a seed range (``heldout`` by default; the seed also seeds the noise), the Boids
@@ -161,6 +164,27 @@ def build_parser():
                          help='trajectory plots of up to K failed episodes per controller '
                               '(failures/)')
     general.add_argument('--output', default='results/generalization', help='output folder')
+    missions = sub.add_parser(
+        'missions', parents=[running],
+        help='generated missions: legs arrived, contact-free and landed shares',
+        description='Every controller flies the same generated missions '
+                    '(swarm_sim.core.procedural.generate_mission: take-off, 3-6 legs of goals '
+                    'anywhere, obstacles appearing and holds, landing), one per seed of --seeds '
+                    '(from 500000 into the range); the Boids expert '
+                    f'({ANCHOR}) is always flown as the anchor.',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    missions.add_argument('--episodes', type=int, default=100, help='generated missions')
+    missions.add_argument('--seeds', choices=('heldout', 'tune', 'train', 'test'),
+                          default='heldout', help='seed range of the missions')
+    missions.add_argument('--offset', type=int, default=0,
+                          help='first mission: this far into the missions of the range')
+    missions.add_argument('--sigma', type=float, default=0.0,
+                          help='test noise sigma (+kf filters assume it)')
+    missions.add_argument('--controllers', nargs='+', type=controller_spec,
+                          default=[controller_spec(c) for c in (DEFAULT_GNN + SHIELDED, ANCHOR)],
+                          help='as for generalization; the default GNN shielded, as swarm_up '
+                               'flies it')
+    missions.add_argument('--output', default='results/missions', help='output folder')
     return parser
 
 
@@ -206,11 +230,14 @@ def _validate(args):
                        + ([args.scaled] if args.command == 'scale' else []))
 
 
-def _validate_generalization(args):
-    """Check the generalization options (the controllers last: loading them takes a while)."""
+def _validate_generalization(args, base=0):
+    """Check the generalization options (the controllers last: loading them takes a while).
+
+    ``base``: where in the seed range ``--offset`` counts from (the missions' seeds).
+    """
     from swarm_sim.core.procedural import SEED_RANGES
 
-    size = SEED_RANGES[args.seeds][1]
+    size = SEED_RANGES[args.seeds][1] - base
     _check_running(args)
     if args.episodes < 1:
         raise ValueError(f'--episodes {args.episodes}: give at least 1')
@@ -265,6 +292,10 @@ def main(argv=None):
     try:
         if args.command == 'generalization':
             return generalization(args)
+        if args.command == 'missions':
+            from swarm_sim.tools.experiment.missions import missions
+
+            return missions(args)
         return scenario_experiment(args)
     except ClusterError as error:   # --ray: no Ray, or no cluster at that address
         print(f'error: {error}', file=sys.stderr)

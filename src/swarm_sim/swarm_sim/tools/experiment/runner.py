@@ -87,8 +87,11 @@ def _init_worker(scenario_file=None, batched=False):
     _WORKER['policies'] = {}
 
 
-def _fly_inproc(task, scenario):
-    """Fly one episode of ``scenario`` in this process; return (summary, position)."""
+def _fly_inproc(task, scenario, mission=None):
+    """Fly one episode of ``scenario`` (and ``mission``) in this process.
+
+    Returns (summary, position); the summary's ``legs`` are the mission's leg results.
+    """
     from swarm_sim.core.episode import fly
     from swarm_sim.tools.plugins import policy_factory
 
@@ -96,8 +99,9 @@ def _fly_inproc(task, scenario):
     key = (spec.controller, task.model)
     if key not in _WORKER['policies']:
         _WORKER['policies'][key] = policy_factory(spec.controller)(task.model)
-    result = fly(scenario, _WORKER['policies'][key], spec, loop=_WORKER['loop'])
-    return {**result.metrics, 'wall_time_s': result.wall_time_s}, result.position
+    result = fly(scenario, _WORKER['policies'][key], spec, loop=_WORKER['loop'], mission=mission)
+    return ({**result.metrics, 'wall_time_s': result.wall_time_s, 'legs': result.legs},
+            result.position)
 
 
 def _run_inproc(task):
