@@ -8,6 +8,7 @@ against the flight's ``states.npz``.
 
 import json
 import shutil
+import signal
 import socket
 import struct
 import subprocess
@@ -152,3 +153,76 @@ def test_live_server_streams_markers_and_odometry_of_the_flight(tmp_path):
         radii = np.linalg.norm(ring.reshape(2, -1, 2) - view[:, None], axis=2)   # 2 circles
         assert np.all(radii >= 0.25 - 1e-9), radii.min()
     assert seen_view >= len(markers) - 2
+
+
+CLIENT_MESSAGE_DATA = 0x01   # opcode of a client's binary message frame
+
+
+def _publish_points(port, points, timeout_s=120.0):
+    """Connect as the Foxglove app does and publish ``points`` [(topic, encoding, x, y)]."""
+    from geometry_msgs.msg import PointStamped
+    from rclpy.serialization import serialize_message
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            ws = connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL], open_timeout=2)
+            break
+        except OSError:
+            assert time.monotonic() < deadline, 'the live server did not come up'
+            time.sleep(0.1)
+    with ws:
+        info = json.loads(ws.recv(timeout=10))
+        assert info['op'] == 'serverInfo' and 'clientPublish' in info['capabilities'], info
+        channels = [{'id': i + 1, 'topic': topic, 'encoding': encoding,
+                     'schemaName': 'geometry_msgs/msg/PointStamped'}
+                    for i, (topic, encoding, _, _) in enumerate(points)]
+        ws.send(json.dumps({'op': 'advertise', 'channels': channels}))
+        time.sleep(1.0)   # the server creates the ROS publishers; discovery matches them
+        for i, (_, encoding, x, y) in enumerate(points):
+            if encoding == 'json':
+                payload = json.dumps({'header': {'frame_id': 'world'},
+                                      'point': {'x': x, 'y': y, 'z': 0.0}}).encode()
+            else:
+                msg = PointStamped()
+                msg.header.frame_id, msg.point.x, msg.point.y = 'world', x, y
+                payload = serialize_message(msg)
+            ws.send(struct.pack('<BI', CLIENT_MESSAGE_DATA, i + 1) + payload)
+            time.sleep(1.5)
+
+
+@pytest.mark.timeout(300)
+def test_a_point_published_in_foxglove_becomes_the_swarms_goal(tmp_path, ros_context,
+                                                               executor):
+    import rclpy
+
+    from swarm_msgs.msg import World
+    from swarm_sim.ros import qos
+
+    port = _free_port()
+    command = [shutil.which('ros2'), 'run', 'swarm_sim', 'swarm_up', '--quiet', '--compose',
+               '--foxglove', str(port), '--scenario', 'ground_start', '--until-stopped',
+               '--clock', 'realtime', '--output', str(tmp_path / 'run')]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    node = rclpy.create_node('goal_probe', context=ros_context)
+    executor.add_node(node)
+    goals = []
+    node.create_subscription(World, '/swarm/world', lambda m: goals.append(
+        (m.version, round(m.goal.x, 6), round(m.goal.y, 6))), qos.LATCHED_READER)
+    try:
+        publisher = threading.Thread(target=_publish_points, args=(port, [
+            ('/clicked_point', 'cdr', 2.0, 1.0), ('/swarm/goal', 'json', -1.5, 2.5)]))
+        publisher.start()
+        deadline = time.monotonic() + 120
+        while not any(g[1:] == (-1.5, 2.5) for g in goals):
+            assert time.monotonic() < deadline, goals
+            executor.spin_once(timeout_sec=0.05)
+        publisher.join(timeout=30)
+        versions = {g[1:]: g[0] for g in goals}
+        assert versions[2.0, 1.0] >= 1 and versions[-1.5, 2.5] > versions[2.0, 1.0], goals
+    finally:
+        node.destroy_node()
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 0, stderr[-3000:]
