@@ -157,9 +157,9 @@ def generate_scenario(seed: int, n_drones=None) -> Scenario:
 MISSION_DRONES = (3, 8)
 MISSION_LEGS = (3, 6)             # the legs between take-off and landing
 MISSION_BOX = ((-3.0, 3.0), (-3.0, 3.0))   # [m] where goals lie
-MISSION_HOP = 2.0                 # [m] least distance from one goal to the next
+MISSION_HOP = 2.5                 # [m] least distance from one goal to the next
 MISSION_OBSTACLE_RADIUS = (0.2, 0.4)   # [m]
-MISSION_OBSTACLE_CLEARANCE = 1.0  # [m] obstacle surface to a goal's tolerance circle
+MISSION_OBSTACLE_CLEARANCE = 0.3  # [m] obstacle surface to a goal's tolerance circle
 MISSION_SPEED = 0.5               # [m/s] a go_to's timeout: 10 s + its distance at this speed
 
 
@@ -169,10 +169,10 @@ def generate_mission(seed: int):
     3 to 8 drones stand on the ground in the formation of :func:`generate_scenario` around the
     arena's centre, at a flight altitude of 0.4 to 0.8 m, with no obstacle. The mission takes
     off, flies 3 to 6 legs and lands: each leg a ``go_to`` (a goal anywhere in a 6 m x 6 m box,
-    at least 2 m from the last one, clear of the obstacles; timeout 10 s + 2 s per metre), an
+    at least 2.5 m from the last one, clear of the obstacles; timeout 10 s + 2 s per metre), an
     ``add_obstacle`` (a cylinder or a sphere of radius 0.2 to 0.4 m on the way from the last
-    goal to the next, 40-60 % of the way and up to 0.5 m to a side, clear of both goals' circles
-    by 1 m) or a ``hold`` of 1 to 3 s; the first leg is a go_to and an obstacle is always
+    goal to the next, 40-60 % of the way and up to 0.5 m to a side, clear of every goal's
+    tolerance circle by 0.3 m) or a ``hold`` of 1 to 3 s; the first leg is a go_to and an obstacle is always
     followed by one.
     """
     from swarm_sim.core.mission import parse_mission
@@ -185,10 +185,11 @@ def generate_mission(seed: int):
     count = int(rng.integers(MISSION_LEGS[0], MISSION_LEGS[1] + 1))
     kinds = ['go_to']
     while len(kinds) < count:
-        kind = str(rng.choice(['go_to', 'add_obstacle', 'hold'], p=[0.55, 0.25, 0.2]))
-        if kind == 'add_obstacle' and len(kinds) == count - 1:
-            kind = 'go_to'   # an obstacle is always followed by a go_to that meets it
-        kinds.append(kind)
+        kinds.append(str(rng.choice(['go_to', 'add_obstacle', 'hold'], p=[0.55, 0.25, 0.2])))
+    last_go_to = max(i for i, kind in enumerate(kinds) if kind == 'go_to')
+    # An obstacle is always followed by a go_to that meets it.
+    kinds = ['go_to' if kind == 'add_obstacle' and i > last_go_to else kind
+             for i, kind in enumerate(kinds)]
     legs = [{'takeoff': {'height': round(altitude, 3), 'duration': 2.0}}]
     here, obstacles = starts.mean(axis=0), []
     goals = []
@@ -210,7 +211,7 @@ def generate_mission(seed: int):
             legs.append({'hold': {'duration': round(float(rng.uniform(1.0, 3.0)), 1)}})
         else:
             ahead = goals[kinds[:i].count('go_to')]
-            placed = _mission_obstacle(rng, here, ahead, tolerance, altitude)
+            placed = _mission_obstacle(rng, here, ahead, [here, *goals], tolerance, altitude)
             if placed is not None:
                 legs.append({'add_obstacle': placed})
                 obstacles.append(placed)
@@ -226,15 +227,18 @@ def generate_mission(seed: int):
     return scenario, parse_mission({'mission': legs}, f'mission {seed}')
 
 
-def _mission_obstacle(rng, here, ahead, tolerance, altitude):
-    """Return an add_obstacle leg's arguments on the way from ``here`` to ``ahead``, or None."""
+def _mission_obstacle(rng, here, ahead, goals, tolerance, altitude):
+    """Return an add_obstacle leg's arguments on the way from ``here`` to ``ahead``, or None.
+
+    It keeps clear of the tolerance circle of every point of ``goals``.
+    """
     way = ahead - here
     side = np.array([-way[1], way[0]]) / max(np.linalg.norm(way), 1e-9)
     for _ in range(_TRIES):
         radius = float(rng.uniform(*MISSION_OBSTACLE_RADIUS))
         xy = here + rng.uniform(0.4, 0.6) * way + rng.uniform(-0.5, 0.5) * side
         clear = radius + tolerance + MISSION_OBSTACLE_CLEARANCE
-        if np.linalg.norm(xy - here) >= clear and np.linalg.norm(xy - ahead) >= clear:
+        if all(np.linalg.norm(xy - g) >= clear for g in goals):
             shape = 'cylinder' if rng.random() < 0.5 else 'sphere'
             leg = {'shape': shape, 'centre': [round(float(v), 3) for v in xy],
                    'radius': round(radius, 3)}
