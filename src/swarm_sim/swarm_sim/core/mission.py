@@ -215,8 +215,10 @@ class MissionRunner:
                 c.land(None, a['duration'], t0)
                 self._leg['ends_s'] = t0 + a['duration']
             elif leg.kind == 'go_to':
+                self._leg['goal'] = list(a['goal'])
                 c.go_to(a['goal'], a['tolerance'] or None)
             elif leg.kind == 'add_obstacle':
+                self._leg.update(centre=list(a['centre'][:2]), radius=a['radius'])
                 c.add_obstacle(a['shape'], a['centre'], a['radius'], a['height'], position)
             elif leg.kind == 'remove_obstacle':
                 c.remove_obstacle(a['index'])

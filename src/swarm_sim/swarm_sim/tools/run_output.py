@@ -62,14 +62,18 @@ def write_run_folder(path, summary, t, position, velocity, world, title=''):
 
     _atomic_write(files['states'], write_npz)
     _atomic_write(files['plot'], lambda tmp: plot_trajectories(
-        tmp, np.asarray(position), world, title=title))
+        tmp, np.asarray(position), world, title=title, legs=summary.get('legs')))
     _atomic_write(files['summary'], lambda tmp: Path(tmp).write_text(
         json.dumps(summary, indent=2) + '\n'))
     return files
 
 
-def plot_trajectories(path, position, world, title=''):
-    """Draw the drones' paths (top view) with goal, tolerance and obstacles; save as PNG."""
+def plot_trajectories(path, position, world, title='', legs=None):
+    """Draw the drones' paths (top view) with goal, tolerance and obstacles; save as PNG.
+
+    ``legs``: a mission's leg results (summary.json's ``legs``): each go_to's goal is drawn and
+    numbered with its leg, each obstacle added (hatched) with the leg that added it.
+    """
     import matplotlib
 
     matplotlib.use('Agg')
@@ -78,9 +82,12 @@ def plot_trajectories(path, position, world, title=''):
     fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=110)
     for centre, radius in zip(world.obstacle_centres, world.obstacle_radii, strict=True):
         ax.add_patch(plt.Circle(centre[:2], radius, color='0.55', alpha=0.6, lw=0))
-    ax.add_patch(plt.Circle(world.goal[:2], world.goal_tolerance, fill=False, ls='--',
-                            color='tab:red', lw=1.0))
-    ax.plot(*world.goal[:2], marker='*', ms=14, color='tab:red', ls='none', label='goal')
+    if legs:
+        _draw_legs(ax, legs, world.goal_tolerance)
+    else:
+        ax.add_patch(plt.Circle(world.goal[:2], world.goal_tolerance, fill=False, ls='--',
+                                color='tab:red', lw=1.0))
+        ax.plot(*world.goal[:2], marker='*', ms=14, color='tab:red', ls='none', label='goal')
     if len(position):
         colors = plt.cm.viridis(np.linspace(0.0, 0.9, position.shape[1]))
         for i in range(position.shape[1]):
@@ -98,3 +105,24 @@ def plot_trajectories(path, position, world, title=''):
     fig.tight_layout()
     fig.savefig(path, format='png')
     plt.close(fig)
+
+
+def _draw_legs(ax, legs, tolerance):
+    """Draw a mission's goals (numbered by leg) and the obstacles it added."""
+    import matplotlib.pyplot as plt
+
+    for leg in legs:
+        if leg['kind'] == 'go_to' and 'goal' in leg:
+            arrived = leg['outcome'] == 'arrived'
+            color = 'tab:red' if arrived else 'tab:orange'
+            ax.add_patch(plt.Circle(leg['goal'], tolerance, fill=False, ls='--', color=color,
+                                    lw=1.0))
+            ax.plot(*leg['goal'], marker='*', ms=12, color=color, ls='none')
+            ax.annotate(f"leg {leg['leg']}" + ('' if arrived else f" ({leg['outcome']})"),
+                        leg['goal'], textcoords='offset points', xytext=(6, 6), fontsize=7,
+                        color=color)
+        elif leg['kind'] == 'add_obstacle' and leg['outcome'] == 'done':
+            ax.add_patch(plt.Circle(leg['centre'], leg['radius'], fill=False, hatch='///',
+                                    color='0.35', lw=0.8))
+            ax.annotate(f"added, leg {leg['leg']}", leg['centre'], fontsize=6, color='0.3',
+                        ha='center', va='center')

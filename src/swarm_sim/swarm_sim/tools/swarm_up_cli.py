@@ -407,7 +407,7 @@ def report(args, scenario, model, summary, t, position, velocity, failure=None):
         from swarm_sim.tools.video import write_video
 
         files['video'] = write_video(Path(args.output) / 'flight.gif', t, position, world,
-                                     summary['contacts'], title=title)
+                                     summary, title=title)
     distances = summary['final_goal_distance_m']
     for leg in summary.get('legs') or ():
         print(f"leg {leg['leg']} {leg['kind']}: {leg['outcome']} after {leg['duration_s']:.1f} s, "

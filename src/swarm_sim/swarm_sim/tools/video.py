@@ -37,13 +37,15 @@ def frame_steps(t, frame_dt):
     return steps
 
 
-def write_video(path, t, position, world, contacts=(), title='', frame_dt=0.2, fps=10):
+def write_video(path, t, position, world, marks=None, title='', frame_dt=0.2, fps=10):
     """Write the animation of a flight to ``path`` (.gif, or .mp4 with ffmpeg); return it.
 
     ``t`` (T,) [s], ``position`` (T, N, 3) [m] (rows of NaN, states never received, are
-    skipped); ``world`` the episode's :class:`swarm_sim.core.arrays.WorldArrays`; ``contacts``
-    a sequence of ``(time_s, drone_ids)``; one frame every ``frame_dt`` s of sim time, shown at
-    ``fps`` frames per second (the defaults play the flight at twice real time).
+    skipped); ``world`` the episode's :class:`swarm_sim.core.arrays.WorldArrays`; ``marks`` a
+    mapping as summary.json has them: ``contacts``, a sequence of ``(time_s, drone_ids)``
+    (crossed), and a mission's ``legs`` (the goal of the leg in flight is drawn, and each
+    obstacle once its leg added it); one frame every ``frame_dt`` s of sim time, shown at ``fps``
+    frames per second (the defaults play the flight at twice real time).
     """
     import matplotlib
 
@@ -64,15 +66,25 @@ def write_video(path, t, position, world, contacts=(), title='', frame_dt=0.2, f
     if not len(t):
         raise ValueError('no state to draw: the flight recorded none')
     n = position.shape[1]
-    contacts = sorted((float(s), [int(i) for i in ids]) for s, ids in contacts)
+    marks = marks or {}
+    contacts = sorted((float(s), [int(i) for i in ids]) for s, ids in marks.get('contacts', ()))
+    legs = marks.get('legs') or ()
 
     fig, ax = plt.subplots(figsize=(6.0, 6.0), dpi=DPI)
     for centre, radius in zip(world.obstacle_centres, world.obstacle_radii, strict=True):
         ax.add_patch(plt.Circle(centre[:2], radius, color='0.55', alpha=0.7, lw=0))
-    ax.add_patch(plt.Circle(world.goal[:2], world.goal_tolerance, fill=False, ls='--',
-                            color='tab:green', lw=1.2))
-    ax.plot(*world.goal[:2], marker='*', ms=14, color='tab:green', ls='none')
+    goal_ring = ax.add_patch(plt.Circle(world.goal[:2], world.goal_tolerance, fill=False,
+                                        ls='--', color='tab:green', lw=1.2))
+    goal_star, = ax.plot(*world.goal[:2], marker='*', ms=14, color='tab:green', ls='none')
+    goals = [(leg['start_s'], leg['goal'], leg['leg']) for leg in legs
+             if leg['kind'] == 'go_to' and 'goal' in leg]
+    added = [(leg['start_s'], ax.add_patch(plt.Circle(leg['centre'], leg['radius'],
+                                                      color='0.55', alpha=0.7, lw=0,
+                                                      visible=False)))
+             for leg in legs if leg['kind'] == 'add_obstacle' and leg['outcome'] == 'done']
     xy = position[:, :, :2].reshape(-1, 2)
+    if goals:
+        xy = np.vstack([xy, [g for _, g, _ in goals]])
     everything = np.vstack([xy, world.goal[None, :2],
                             world.obstacle_centres[:, :2] + world.obstacle_radii[:, None],
                             world.obstacle_centres[:, :2] - world.obstacle_radii[:, None]])
@@ -110,8 +122,16 @@ def write_video(path, t, position, world, contacts=(), title='', frame_dt=0.2, f
               for s, ids in shown for i in ids if 0 <= i < n]
         crosses.set_offsets(np.array(at).reshape(-1, 2))
         so_far = sum(1 for s, _ in contacts if s <= now)
-        clock.set_text(f't = {now:5.1f} s   contacts {so_far}')
-        return [*trails, dots, *labels, crosses, clock]
+        leg = ''
+        for start, goal, index in goals:   # the goal of the leg in flight
+            if start <= now:
+                goal_ring.center = goal
+                goal_star.set_data([goal[0]], [goal[1]])
+                leg = f'   leg {index}'
+        for start, patch in added:
+            patch.set_visible(start <= now)
+        clock.set_text(f't = {now:5.1f} s   contacts {so_far}{leg}')
+        return [*trails, dots, *labels, crosses, clock, goal_ring, goal_star]
 
     movie = animation.FuncAnimation(fig, draw, frames=steps, blit=False)
     writer = (animation.PillowWriter(fps=fps) if path.suffix == '.gif' else
@@ -160,7 +180,7 @@ def main(argv=None):
             raise ValueError('--frame-dt must be > 0 and --fps >= 1')
         out = write_video(args.output or folder / 'flight.gif', states['t'],
                           states['position'], world_arrays(scenario),
-                          contacts=summary.get('contacts', ()),
+                          marks=summary,
                           title=f"{summary['scenario']}: {summary['controller']} "
                                 f"({summary['model']})", frame_dt=args.frame_dt, fps=args.fps)
     except (OSError, KeyError, ValueError) as error:

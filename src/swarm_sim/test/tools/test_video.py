@@ -34,7 +34,7 @@ def test_gif_shows_the_flight_and_flags_contacts(tmp_path):
     position[:, 1, 1] = -t           # drone 1 along -y
     position[:3] = np.nan            # states never received are skipped
     path = write_video(tmp_path / 'flight.gif', t, position, _world(),
-                       contacts=[(1.0, [0])], title='test')
+                       marks={'contacts': [(1.0, [0])]}, title='test')
     with Image.open(path) as gif:
         assert gif.n_frames == 10    # ticks 0.2 .. 2.0 s (0.0 had no state)
         red = []
