@@ -59,6 +59,7 @@ SHORTER = [
      ['--sigmas', '0.5', '--trials', '1', '--duration', '2']),
     (r'^ros2 run swarm_sim experiment scale\b',
      ['--trials', '1', '--drones', '5', '--scaled-drones', '5', '--duration', '2']),
+    (r'^ros2 run swarm_sim experiment missions\b', ['--episodes', '1', '--workers', '1']),
     (r'^ros2 run swarm_sim experiment generalization\b',
      ['--episodes', '1', '--duration', '2', '--workers', '1']),
     (r'^ros2 run swarm_gnn_controller dagger\b',
@@ -220,10 +221,11 @@ class Probe:
 #: The README first, then the docs pages with commands (docs/results.md holds the experiments,
 #: docs/generalization.md the generalization benchmark and the default model's training,
 #: docs/noise.md flying under perception noise and gnn_robust's training, docs/live.md the
-#: markers, the live server and the videos).
+#: markers, the live server and the videos, docs/commands.md the missions experiment).
 BLOCKS = (readme_blocks() + readme_blocks(ROOT / 'docs' / 'results.md')
           + readme_blocks(ROOT / 'docs' / 'generalization.md')
-          + readme_blocks(ROOT / 'docs' / 'noise.md') + readme_blocks(ROOT / 'docs' / 'live.md'))
+          + readme_blocks(ROOT / 'docs' / 'noise.md') + readme_blocks(ROOT / 'docs' / 'live.md')
+          + readme_blocks(ROOT / 'docs' / 'commands.md'))
 #: Blocks that fly in real time (the live block, the nodes started by hand) run alone.
 SERIAL_KINDS = ('one script', 'nodes that fly together')
 
