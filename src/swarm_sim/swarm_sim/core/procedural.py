@@ -172,8 +172,8 @@ def generate_mission(seed: int):
     at least 2.5 m from the last one, clear of the obstacles; timeout 10 s + 2 s per metre), an
     ``add_obstacle`` (a cylinder or a sphere of radius 0.2 to 0.4 m on the way from the last
     goal to the next, 40-60 % of the way and up to 0.5 m to a side, clear of every goal's
-    tolerance circle by 0.3 m) or a ``hold`` of 1 to 3 s; the first leg is a go_to and an obstacle is always
-    followed by one.
+    tolerance circle by 0.3 m) or a ``hold`` of 1 to 3 s; the first leg is a go_to and an
+    obstacle is always followed by one.
     """
     from swarm_sim.core.mission import parse_mission
 

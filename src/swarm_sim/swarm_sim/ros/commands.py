@@ -21,6 +21,7 @@ whatever is rejected.
 """
 
 import copy
+import json
 import math
 
 from geometry_msgs.msg import PointStamped
@@ -186,10 +187,21 @@ class CommandServer:
 
     # -- the simulator's step -------------------------------------------------------------------
 
-    def apply(self, t_s, position):
-        """Apply the queued commands at the state of sim time ``t_s`` (before publishing it)."""
+    def apply(self, t_s, position, mission=None):
+        """Apply the queued commands, then ``mission`` (a MissionRunner), at ``t_s``.
+
+        At the state of sim time ``t_s``, before it is published; each leg that ended is a
+        ``LEG_END`` event.
+        """
         queue, self._queue = self._queue, []
         node = self.node
+        if mission is not None:
+            done = len(mission.results)
+            mission.update(t_s, position)
+            for leg in mission.results[done:]:
+                node.get_logger().info(f"leg {leg['leg']} {leg['kind']}: {leg['outcome']} "
+                                       f"after {leg['duration_s']:.2f} s")
+                node.event(SwarmEvent.LEG_END, detail=json.dumps(leg))
         for description, fn in queue:
             try:
                 fn(node.commander, t_s, position)

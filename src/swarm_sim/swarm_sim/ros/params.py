@@ -14,6 +14,9 @@ from rcl_interfaces.msg import (
 )
 import yaml
 
+from swarm_sim.core.resources import scenario_path
+from swarm_sim.core.scenario import load_scenario
+
 
 class ConfigError(ValueError):
     """Bad configuration given to a node or tool; its message is one line for the user."""
@@ -382,3 +385,26 @@ def check_overrides(node, params_files=()):
     declared = [name for name in given if node.has_parameter(name)]
     check_given(node.get_fully_qualified_name(), getattr(node, 'PARAMS', ()), declared, given,
                 sections)
+
+
+def load_node_scenario(name_or_path, n_drones=0, clock='', seed=-1, duration_s=0.0,
+                       lockstep_timeout_s=0.0):
+    """Load a scenario by name or path with the overrides nodes and tools accept.
+
+    Zero, empty or negative values keep the file's setting. Raises ConfigError (one line).
+    """
+    overrides = {}
+    if n_drones:
+        overrides['n_drones'] = int(n_drones)
+    if clock:
+        overrides['clock'] = clock
+    if seed >= 0:
+        overrides['seed'] = int(seed)
+    if duration_s > 0:
+        overrides['duration_s'] = float(duration_s)
+    if lockstep_timeout_s > 0:
+        overrides['lockstep_timeout_s'] = float(lockstep_timeout_s)
+    try:
+        return load_scenario(scenario_path(name_or_path), overrides)
+    except (FileNotFoundError, ValueError) as error:
+        raise ConfigError(str(error)) from None

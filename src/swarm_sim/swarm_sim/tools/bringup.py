@@ -24,6 +24,12 @@ from swarm_sim.ros.params import yaml_scalar
 from swarm_sim.tools.plugins import controllers, node_class
 
 
+#: Up to this many drones the simulator also serves /drone<i>/takeoff and /drone<i>/land: two
+#: services a drone cost start-up time one process per node (20 drones, two runs each: every
+#: node ready after 76 and 80 s with them, 64 and 70 s without; docs/commands.md).
+PER_DRONE_COMMANDS_MAX = 10
+
+
 #: ``{name: ControllerKind}`` of the installed controller packages (:mod:`.plugins`).
 CONTROLLERS = controllers()
 
@@ -119,6 +125,8 @@ def plan_graph(scenario_file, scenario, episode=None, recording=False, markers=F
         sim_params.append(('mission', str(mission_path(episode.mission))))
     if until_stopped:
         sim_params.append(('until_stopped', True))
+    if scenario.n_drones > PER_DRONE_COMMANDS_MAX:   # the swarm-wide commands stay
+        sim_params.append(('per_drone_commands', False))
     specs = [
         NodeSpec('swarm_sim', 'sim_node', 'sim', '/', tuple(sim_params)),
         NodeSpec('swarm_sim', 'metrics_node', 'metrics', '/swarm',

@@ -43,7 +43,6 @@ simulator.
 """
 
 from collections import deque
-import json
 import math
 import time
 
@@ -60,8 +59,8 @@ from swarm_sim.core.command import Commander, counts_as_contact
 from swarm_sim.core.lockstep import FLIGHT_STACK, ReadyRoster, StepBarrier, TickMonitor
 from swarm_sim.core.mission import load_mission, mission_time_limit, MissionError, MissionRunner
 from swarm_sim.core.physics import DRONE_DRONE, DRONE_GROUND, SwarmPhysics
-from swarm_sim.core.resources import mission_path, scenario_path
-from swarm_sim.core.scenario import load_scenario, MAX_DRONES
+from swarm_sim.core.resources import mission_path
+from swarm_sim.core.scenario import MAX_DRONES
 from swarm_sim.ros import qos
 from swarm_sim.ros.codec import (
     fill_swarm_state,
@@ -74,36 +73,13 @@ from swarm_sim.ros.codec import (
 from swarm_sim.ros.commands import CommandServer
 from swarm_sim.ros.health import Health
 from swarm_sim.ros.lifecycle import run_node
-from swarm_sim.ros.params import ConfigError, declare, Param
+from swarm_sim.ros.params import ConfigError, declare, load_node_scenario, Param
 
 
 _EVENT_KIND = {
     DRONE_DRONE: SwarmEvent.COLLISION_DRONE_DRONE,
     DRONE_GROUND: SwarmEvent.COLLISION_GROUND,
 }
-
-
-def load_node_scenario(name_or_path, n_drones=0, clock='', seed=-1, duration_s=0.0,
-                       lockstep_timeout_s=0.0):
-    """Load a scenario by name or path with the overrides nodes and tools accept.
-
-    Zero, empty or negative values keep the file's setting. Raises ConfigError (one line).
-    """
-    overrides = {}
-    if n_drones:
-        overrides['n_drones'] = int(n_drones)
-    if clock:
-        overrides['clock'] = clock
-    if seed >= 0:
-        overrides['seed'] = int(seed)
-    if duration_s > 0:
-        overrides['duration_s'] = float(duration_s)
-    if lockstep_timeout_s > 0:
-        overrides['lockstep_timeout_s'] = float(lockstep_timeout_s)
-    try:
-        return load_scenario(scenario_path(name_or_path), overrides)
-    except (FileNotFoundError, ValueError) as error:
-        raise ConfigError(str(error)) from None
 
 
 class SimNode(Node):
@@ -285,15 +261,7 @@ class SimNode(Node):
         Publishes the world if they changed it, before the state that names its version.
         """
         t = self.now_s
-        position = self.physics.state().position
-        self.commands.apply(t, position)
-        if self.mission is not None:
-            done = len(self.mission.results)
-            self.mission.update(t, position)
-            for leg in self.mission.results[done:]:
-                self.get_logger().info(f"leg {leg['leg']} {leg['kind']}: {leg['outcome']} "
-                                       f"after {leg['duration_s']:.2f} s")
-                self.event(SwarmEvent.LEG_END, detail=json.dumps(leg))
+        self.commands.apply(t, self.physics.state().position, self.mission)
         if self.commander.version != self._world_version:
             self._world_version = self.commander.version
             self.physics.set_obstacles(self.commander.obstacles)
