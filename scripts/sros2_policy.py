@@ -123,9 +123,11 @@ def graph_access(n_drones, scenario_name='deployment'):
         up = rclpy.create_node(SWARM_UP[1], namespace=SWARM_UP[0], context=context)
         Supervisor(up, scenario, RewardParams.from_yaml(reward_config_path()))
         access[SWARM_UP] = node_access(up)
-        # --record: the recorder subscribes to every topic that appears in the graph.
+        # --record: the recorder subscribes to every topic that appears in the graph, but an
+        # action's own (hidden) topics, as ros2 bag record (swarm_sim.ros.recorder.GraphTap).
         for node_access_ in list(access.values()):
-            access[SWARM_UP].subscribe.update(node_access_.publish)
+            access[SWARM_UP].subscribe.update(t for t in node_access_.publish
+                                              if '/_action/' not in t)
         inject = rclpy.create_node(INJECT[1], namespace=INJECT[0], context=context)
         # inject --all first reads the drone ids off /swarm/states (inject._wait_for_drones).
         inject.create_subscription(SwarmState, '/swarm/states', lambda _: None,

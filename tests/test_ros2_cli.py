@@ -232,7 +232,7 @@ def test_topic_echo_decodes_best_effort_and_latched_messages(views):
     states = first_document(output(views, 'topic', 'echo', '/swarm/states', '--once',
                                    '--timeout', '30'))
     assert list(states) == ['header', 'step', 'ids', 'positions', 'velocities', 'orientations',
-                            'flags']
+                            'flags', 'world_version']
     assert states['header']['frame_id'] == 'world'
     assert states['ids'] == [0, 1] and states['positions'] == POSITIONS
     assert states['flags'] == [1, 1] and states['orientations'] == []

@@ -16,18 +16,40 @@
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
             <topic>/swarm/events</topic>
+            <topic>/swarm/fly_to/_action/feedback</topic>
+            <topic>/swarm/fly_to/_action/status</topic>
             <topic>/swarm/states</topic>
             <topic>/swarm/world</topic>
           </topics>
           <topics subscribe="ALLOW">
+            <topic>/clicked_point</topic>
             <topic>/drone0/motor_rpm</topic>
             <topic>/drone1/motor_rpm</topic>
             <topic>/drone2/motor_rpm</topic>
             <topic>/drone3/motor_rpm</topic>
             <topic>/drone4/motor_rpm</topic>
+            <topic>/swarm/goal</topic>
             <topic>/swarm/ready</topic>
           </topics>
           <services reply="ALLOW">
+            <service>/all/go_to</service>
+            <service>/all/land</service>
+            <service>/all/takeoff</service>
+            <service>/drone0/land</service>
+            <service>/drone0/takeoff</service>
+            <service>/drone1/land</service>
+            <service>/drone1/takeoff</service>
+            <service>/drone2/land</service>
+            <service>/drone2/takeoff</service>
+            <service>/drone3/land</service>
+            <service>/drone3/takeoff</service>
+            <service>/drone4/land</service>
+            <service>/drone4/takeoff</service>
+            <service>/swarm/add_obstacle</service>
+            <service>/swarm/fly_to/_action/cancel_goal</service>
+            <service>/swarm/fly_to/_action/get_result</service>
+            <service>/swarm/fly_to/_action/send_goal</service>
+            <service>/swarm/remove_obstacle</service>
             <service>/swarm/reset</service>
             <service>~/describe_parameters</service>
             <service>~/get_parameter_types</service>
@@ -610,18 +632,40 @@
             <topic>/parameter_events</topic>
             <topic>/rosout</topic>
             <topic>/swarm/events</topic>
+            <topic>/swarm/fly_to/_action/feedback</topic>
+            <topic>/swarm/fly_to/_action/status</topic>
             <topic>/swarm/states</topic>
             <topic>/swarm/world</topic>
           </topics>
           <topics subscribe="ALLOW">
+            <topic>/clicked_point</topic>
             <topic>/drone0/motor_rpm</topic>
             <topic>/drone1/motor_rpm</topic>
             <topic>/drone2/motor_rpm</topic>
             <topic>/drone3/motor_rpm</topic>
             <topic>/drone4/motor_rpm</topic>
+            <topic>/swarm/goal</topic>
             <topic>/swarm/ready</topic>
           </topics>
           <services reply="ALLOW">
+            <service>/all/go_to</service>
+            <service>/all/land</service>
+            <service>/all/takeoff</service>
+            <service>/drone0/land</service>
+            <service>/drone0/takeoff</service>
+            <service>/drone1/land</service>
+            <service>/drone1/takeoff</service>
+            <service>/drone2/land</service>
+            <service>/drone2/takeoff</service>
+            <service>/drone3/land</service>
+            <service>/drone3/takeoff</service>
+            <service>/drone4/land</service>
+            <service>/drone4/takeoff</service>
+            <service>/swarm/add_obstacle</service>
+            <service>/swarm/fly_to/_action/cancel_goal</service>
+            <service>/swarm/fly_to/_action/get_result</service>
+            <service>/swarm/fly_to/_action/send_goal</service>
+            <service>/swarm/remove_obstacle</service>
             <service>/swarm/reset</service>
             <service>~/describe_parameters</service>
             <service>~/get_parameter_types</service>

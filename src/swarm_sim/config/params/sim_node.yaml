@@ -68,3 +68,14 @@
     # open the PyBullet GUI (needs a display)
     # bool
     gui: false
+    # mission YAML to fly (swarm_sim.core.mission): a file path, or the name of one installed with
+    # swarm_sim; the episode ends with its last leg; empty: none
+    # string
+    mission: ''
+    # run until the node is stopped, ignoring the episode length: command the swarm with
+    # /all/takeoff, /swarm/fly_to, /swarm/goal, ...
+    # bool
+    until_stopped: false
+    # also serve /drone<i>/takeoff and /drone<i>/land (two services per drone)
+    # bool
+    per_drone_commands: true

@@ -25,7 +25,7 @@ import numpy as np
 from swarm_sim.core.guards import clip_speed
 from swarm_sim.core.perception import ObservationFilter
 from swarm_sim.core.policy import uses_uncertainty
-from swarm_sim.core.safety import SafetyParams, shield
+from swarm_sim.core.safety import SafetyParams, shield, shield_batch
 from swarm_sim.core.view import DroneView
 
 
@@ -159,11 +159,12 @@ def step_batch(pipelines, t_s, owns, ids, observations, obstacle_radii, truth=No
 
     ``pipelines`` share one policy; ``owns`` (B, 4) and ``observations`` (B Observations) are
     each drone's own state and relay view of the swarm ``ids``, ``truth`` as for
-    :meth:`DronePipeline.step`. Each drone is filtered, shielded and clipped by its own pipeline
-    as in :meth:`DronePipeline.step`; only the policy sees the B views at once (one forward
-    pass of a network instead of B). A batched matrix product sums in another order than B
-    single ones, so a command can differ from :meth:`DronePipeline.step`'s in the last bits
-    (the tests bound it); each drone still sees only its own view.
+    :meth:`DronePipeline.step`. Each drone is filtered by its own pipeline; the policy sees the
+    B views at once (one forward pass of a network instead of B), and the shield and clip run
+    over the B commands in one pass (:func:`guard_batch`, equal to each pipeline's to the bit).
+    A batched matrix product sums in another order than B single ones, so a command can differ
+    from :meth:`DronePipeline.step`'s in the last bits (the tests bound it); each drone still
+    sees only its own view.
     """
     policy = pipelines[0].policy
     inputs = stack_inputs([p.perceive(t_s, own, ids, o, obstacle_radii)
@@ -172,5 +173,19 @@ def step_batch(pipelines, t_s, owns, ids, observations, obstacle_radii, truth=No
     if see_truth is not None and truth is not None:
         see_truth(**stack_inputs([p.truth_inputs(own, ids, truth, obstacle_radii)
                                   for p, own in zip(pipelines, owns, strict=True)]))
-    commands = policy.command(**inputs)
+    return guard_batch(pipelines, policy.command(**inputs))
+
+
+def guard_batch(pipelines, commands):
+    """Return :meth:`DronePipeline.guard` of each pipeline's command (B, 2), equal to the bit.
+
+    Pipelines with one shield and one clip, whose views have the same shape, are shielded in
+    one vectorised pass (:func:`~swarm_sim.core.safety.shield_batch`); others one at a time.
+    """
+    first = pipelines[0]
+    if all(p.safety == first.safety and p.max_speed == first.max_speed for p in pipelines):
+        shielded = shield_batch(commands, [p.drone_id for p in pipelines],
+                                [p.view for p in pipelines], first.safety)
+        if shielded is not None:
+            return np.array([clip_speed(v, first.max_speed) for v in shielded])
     return np.array([p.guard(c) for p, c in zip(pipelines, commands, strict=True)])

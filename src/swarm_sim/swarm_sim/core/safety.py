@@ -264,3 +264,105 @@ def _project(v, normal, bound):
         if not moved:
             break
     return v
+
+
+def shield_batch(velocity, drone_ids, views, params):
+    """Return the commands (B, 2) of :func:`shield` for B drones at once, equal to the bit.
+
+    ``velocity`` (B, 2) the policy's commands, ``drone_ids`` (B,) and ``views`` (B
+    :class:`~swarm_sim.core.view.DroneView`) as for :func:`shield`, each view holding the
+    drone's own row once and as many rows and obstacles as the others (the in-process
+    runner's, where every drone sees the swarm); None when they do not (the caller shields one
+    drone at a time). The arithmetic is :func:`shield`'s, element by element, in the same order;
+    the scalars of each drone (its goal distance, its speeds) are computed as there, one drone
+    at a time; ``tests`` check the equality on random views.
+    """
+    v = np.array(velocity, dtype=float)[:, :2]
+    if not params.enabled or not len(views):
+        return v
+    ids = np.array([np.asarray(view.ids) for view in views])
+    if ids.ndim != 2 or len({np.asarray(view.obstacle_radii).shape for view in views}) != 1:
+        return None
+    others = ids != np.asarray(drone_ids)[:, None]
+    if not (others.sum(axis=1) == ids.shape[1] - 1).all():
+        return None
+    b, k = len(views), ids.shape[1] - 1
+    here = np.array([np.asarray(view.own, dtype=float)[:2] for view in views])
+    stds = [view.stds() for view in views]
+    position_std = np.array([s[0] for s in stds])[others].reshape(b, k)
+    velocity_std = np.array([s[1] for s in stds])[others].reshape(b, k)
+    obstacle_std = np.array([s[2] for s in stds])
+    position = np.array([np.asarray(view.position, dtype=float)[:, :2] for view in views])
+    offset_drones = position[others].reshape(b, k, 2) - here[:, None]
+    offset_obstacles = np.array([np.asarray(view.obstacle_centres, dtype=float).reshape(-1, 3)
+                                 [:, :2] for view in views]) - here[:, None]
+    to_drones = np.linalg.norm(offset_drones, axis=2)
+    to_obstacles = np.linalg.norm(offset_obstacles, axis=2)
+    goal_distance = [None if view.goal is None else
+                     float(np.linalg.norm(np.asarray(view.goal, dtype=float)[:2] - here[i]))
+                     for i, view in enumerate(views)]
+    sigmas = np.array([params.sigmas_at(d) for d in goal_distance])[:, None]
+    if params.epsilon == 0.0:
+        margin_drones = params.distance + sigmas * position_std
+    else:
+        margin_drones = params.drone_margins(position_std, velocity_std)
+    radii = np.array([np.asarray(view.obstacle_radii, dtype=float) for view in views])
+    margin_obstacles = params.obstacle_margins(radii, obstacle_std)
+    away = np.zeros((b, k))
+    moving_rows = [view.velocity is not None for view in views]
+    if k and any(moving_rows):
+        rows = np.flatnonzero(moving_rows)
+        toward = offset_drones[rows] / np.maximum(to_drones[rows], 1e-9)[..., None]
+        perceived = np.array([np.asarray(views[i].velocity, dtype=float)[:, :2]
+                              for i in rows])[others[rows]].reshape(len(rows), k, 2)
+        moving = np.einsum('bij,bij->bi', perceived, toward)
+        if params.epsilon == 0.0:
+            moving = moving - sigmas[rows] * velocity_std[rows]
+        away[rows] = np.maximum(0.0, moving)
+    bound = np.concatenate([np.maximum(0.0, params.gain * (to_drones - margin_drones)) + away,
+                            params.gain * (to_obstacles - margin_obstacles)], axis=1)
+    offset = np.concatenate([offset_drones, offset_obstacles], axis=1)
+    distance = np.concatenate([to_drones, to_obstacles], axis=1)
+    keep = distance > 1e-9   # on top of each other: a row that never binds
+    normal = np.where(keep[..., None], offset / np.where(keep, distance, 1.0)[..., None], 0.0)
+    bound = np.where(keep, bound, np.inf)
+    wanted = np.array([np.linalg.norm(row) for row in v])
+    v = _project_batch(v, normal, bound)
+    speed = np.array([np.linalg.norm(row) for row in v])
+    slide = np.flatnonzero((speed > 1e-9) & (speed < wanted))
+    if len(slide):
+        v[slide] = _project_batch(v[slide] * (wanted[slide] / speed[slide])[:, None],
+                                  normal[slide], bound[slide])
+    return v
+
+
+def _project_batch(v, normal, bound):
+    """:func:`_project` of B commands (B, 2) onto their own half planes (B, K, 2), (B, K).
+
+    Each drone's projections are :func:`_project`'s, in the same order: per sweep, the first
+    half plane at or after the last one projected onto that the command violates, until none
+    is; the drones that moved in a sweep sweep again.
+    """
+    v = v.copy()
+    b, k = bound.shape
+    nx, ny = normal[..., 0], normal[..., 1]
+    columns = np.arange(k)
+    active = np.arange(b)
+    for _ in range(SWEEPS):
+        moved = np.zeros(b, dtype=bool)
+        start = np.zeros(b, dtype=int)
+        scanning = active
+        while len(scanning):
+            excess = (v[scanning, 0, None] * nx[scanning] + v[scanning, 1, None] * ny[scanning]
+                      - bound[scanning])
+            hit = (excess > 1e-12) & (columns >= start[scanning, None])
+            found = hit.any(axis=1)
+            rows, first = scanning[found], hit[found].argmax(axis=1)
+            v[rows] -= excess[found, first][:, None] * normal[rows, first]
+            moved[rows] = True
+            start[rows] = first + 1
+            scanning = rows
+        active = np.flatnonzero(moved)
+        if not len(active):
+            break
+    return v

@@ -58,9 +58,11 @@ def seconds_to_stamp(msg_stamp, seconds):
     return msg_stamp
 
 
-def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientation=None,
-                     world_version=0):
-    """Fill a ``SwarmState`` message from arrays (see :class:`SwarmStateArrays`)."""
+def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientation=None):
+    """Fill a ``SwarmState`` message from arrays (see :class:`SwarmStateArrays`).
+
+    ``world_version`` is left to the simulator, the one writer that knows it.
+    """
     seconds_to_stamp(msg.header.stamp, time_s)
     msg.header.frame_id = 'world'
     msg.step = int(step)
@@ -69,7 +71,6 @@ def fill_swarm_state(msg, step, time_s, ids, position, velocity, flags, orientat
     msg.velocities = to_float64_array(velocity)
     msg.orientations = to_float64_array(orientation if orientation is not None else [])
     msg.flags = np.ascontiguousarray(flags, dtype=np.uint8).tobytes()
-    msg.world_version = int(world_version)
     return msg
 
 

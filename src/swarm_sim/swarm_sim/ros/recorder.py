@@ -217,8 +217,10 @@ class GraphTap:
         if self._done:
             return
         for topic, types in self.node.get_topic_names_and_types():
+            # An action's own topics (/swarm/fly_to/_action/feedback, .../status) are hidden,
+            # left out as ros2 bag record leaves them; their types have no .msg to record with.
             if topic in self._channels or topic in self.skipped or len(types) != 1 or \
-                    topic.endswith('/_action/status'):
+                    '/_action/' in topic:
                 continue
             publishers = self.node.get_publishers_info_by_topic(topic)
             if not publishers:

@@ -235,3 +235,41 @@ def test_the_projection_is_the_one_half_plane_at_a_time_sweep_bit_for_bit():
             v = rng.normal(0.0, 1.5, 2)
             np.testing.assert_array_equal(_project(v, normal, bound),
                                           one_at_a_time(v, normal, bound))
+
+
+@pytest.mark.parametrize('params', [SafetyParams(), SafetyParams(epsilon=0.005),
+                                    SafetyParams(handover_radius=0.0, sigmas=1.0)],
+                         ids=['sigma rule', 'chance constraint', 'no hand-over'])
+def test_the_batched_shield_equals_the_shield_of_each_drone_to_the_bit(params):
+    """shield_batch (the in-process runner's) against shield (each controller node's)."""
+    from swarm_sim.core.safety import shield_batch
+    from swarm_sim.core.view import DroneView
+
+    rng = np.random.default_rng(7)
+    projected = 0
+    for trial in range(60):
+        n, m = int(rng.integers(2, 12)), int(rng.integers(0, 4))
+        spread = rng.choice([0.3, 1.0, 3.0])
+        truth = rng.uniform(-spread, spread, size=(n, 3))
+        centres = rng.uniform(-spread, spread, size=(m, 3))
+        radii = rng.uniform(0.1, 0.5, size=m)
+        velocity = rng.normal(0.0, 1.0, size=(n, 2))
+        views = []
+        for i in range(n):
+            noisy = truth + rng.normal(0.0, 0.2, size=truth.shape)
+            noisy[i] = truth[i]
+            if trial % 7 == 0 and n > 2:
+                noisy[(i + 1) % n, :2] = truth[i, :2]   # a neighbour right on the drone
+            views.append(DroneView(
+                np.r_[truth[i, :2], velocity[i]], np.arange(n), noisy, centres, radii,
+                velocity=None if trial % 5 == 0 else rng.normal(0, 0.5, size=(n, 3)),
+                goal=None if trial % 4 == 0 else np.r_[rng.uniform(-2, 2, 2), 0.5],
+                position_std=rng.uniform(0, 0.4, n), velocity_std=rng.uniform(0, 0.4, n),
+                obstacle_std=rng.uniform(0, 0.3, m)))
+        commands = rng.normal(0.0, 1.2, size=(n, 2))
+        one = np.array([shield(c, i, view, params) for i, (c, view) in
+                        enumerate(zip(commands, views, strict=True))])
+        batch = shield_batch(commands, np.arange(n), views, params)
+        np.testing.assert_array_equal(batch, one)
+        projected += int((one != commands).any(axis=1).sum())
+    assert projected > 50   # the shield acted on many of the commands compared

@@ -341,7 +341,7 @@ def test_realtime_relay_passes_on_a_re_sent_state(ros_context, executor):
     for node in (relay, probe):
         executor.add_node(node)
     world_pub.publish(fill_world(World(), 0.0, sample_world()))
-    assert spin_until(executor, lambda: relay._world is not None
+    assert spin_until(executor, lambda: bool(relay._worlds)
                       and probe.count_subscribers('/swarm/states') > 0
                       and probe.count_publishers('/drone0/observed_states') > 0)
 

@@ -254,10 +254,11 @@ class PidNode(Node):
         motors = True
         if self.plan is not None:   # take-off, landing, on the ground
             t_s = t / 1e9
-            altitude = float(self.plan.altitude(t_s)[0])
+            steers = bool(self.plan.steers(t_s)[0])
+            if not (steers and self.cfg['altitude']):   # a set altitude holds in flight
+                altitude = float(self.plan.altitude(t_s)[0])
             motors = bool(self.plan.motors_on(t_s)[0])
-            target = self.plan_hold.target(bool(self.plan.steers(t_s)[0]), target,
-                                           odom.position[:2])
+            target = self.plan_hold.target(steers, target, odom.position[:2])
             if not motors:
                 self.pid.reset()
         rpm = self.pid.compute(odom.position.tolist(), odom.quaternion.tolist(),

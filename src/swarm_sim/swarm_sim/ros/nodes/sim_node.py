@@ -470,8 +470,8 @@ class SimNode(Node):
                  | SwarmState.FLAG_LATE_SETPOINT * (self.source == MotorCommand.SOURCE_LATE)
                  .astype(np.uint8))
         msg = fill_swarm_state(SwarmState(), self.step, t, self.ids, state.position,
-                               state.velocity, flags, state.quaternion,
-                               world_version=self.commander.version)
+                               state.velocity, flags, state.quaternion)
+        msg.world_version = self.commander.version
         self.states_pub.publish(msg)
         pos, quat, vel, ang = (a.tolist() for a in (state.position, state.quaternion,
                                                     state.velocity, state.angular_velocity))
