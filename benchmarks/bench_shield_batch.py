@@ -36,8 +36,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     import torch
 
-    import swarm_sim.core.pipeline as pipeline
     from swarm_sim.core.episode import fly, LoopParams
+    import swarm_sim.core.pipeline as pipeline
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.safety import SafetyParams
     from swarm_sim.core.scenario import load_scenario

@@ -96,6 +96,20 @@ def test_lockstep_is_deterministic_and_matches_the_in_process_runner(flights, co
         (inproc['collisions'], inproc['drones_at_goal'])
 
 
+@pytest.mark.xdist_group('graph_flights')   # beside the four flights it is compared with
+def test_a_process_per_drone_flies_the_episode_of_a_process_per_node(flights, tmp_path):
+    """``--per-drone``: each drone's relay, controller and PID in one process of its own."""
+    result, summary, states = swarm_up(tmp_path, '--per-drone')
+    assert_reached_goal_safely(result, summary, states)
+    assert summary['per_drone'] is True and summary['composed'] is False
+    logs = sorted(p.name for p in (tmp_path / 'logs').glob('*.log'))
+    assert [name for name in logs if name.startswith('drone')] == \
+        [f'drone{i}_stack.log' for i in range(5)], logs
+    _, processes, process_states = flights['gnn', 'processes']
+    np.testing.assert_array_equal(states['position'], process_states['position'])
+    assert summary['episode_reward'] == processes['episode_reward']
+
+
 @pytest.mark.parametrize('offset', [0, 1, 2])
 def test_default_gnn_flies_generated_scenarios_without_contact(tmp_path, offset):
     """The default controller on procedural scenarios of the ``test`` seed range (no training
@@ -247,6 +261,7 @@ def test_a_node_that_dies_during_start_up_fails_the_run_at_once_naming_it(tmp_pa
     (['--drones', '100'], '100 drones as one process per node start 302 processes'),
     (['--spec', '/nonexistent/spec.yaml'], '--spec /nonexistent/spec.yaml: cannot read'),
     (['--batched'], '--batched batches the in-process policy calls: add --transport inproc'),
+    (['--per-drone', '--compose'], '--per-drone runs a process per drone: drop --compose'),
 ])
 def test_bad_input_is_one_line_and_starts_nothing(tmp_path, args, message):
     out = tmp_path / 'run'

@@ -39,6 +39,7 @@ setup(
             'flood = swarm_sim.tools.flood:main',
             'flight_video = swarm_sim.tools.video:main',
             'markers_view = swarm_sim.tools.markers_view:main',
+            'drone_stack = swarm_sim.tools.drone_stack:main',
         ],
         # Node classes, for composing several in one process (swarm_sim.tools.bringup).
         'swarm_stack.nodes': [

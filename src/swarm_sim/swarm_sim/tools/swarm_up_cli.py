@@ -130,6 +130,11 @@ def build_parser():
                              "rounding, so the trajectories can part from the ROS graph's)")
     parser.add_argument('--compose', action='store_true',
                         help='compose every node in this process instead of a process per node')
+    parser.add_argument('--per-drone', action='store_true',
+                        help="one process per drone holding its relay, controller and PID (a "
+                             "drone's own computer; ros2 run swarm_sim drone_stack), beside "
+                             "the simulator's and the metrics node's, instead of a process per "
+                             'node')
     parser.add_argument('--record', action='store_true',
                         help='record every topic as a rosbag2 bag (MCAP storage) in the run '
                              "folder's recording/ (with the markers of --markers)")
@@ -256,6 +261,9 @@ def _check_args(args):
     args.episode = episode
     if args.respawn < 0:
         raise UsageError(f'--respawn {args.respawn}: give a count >= 0')
+    if args.per_drone and (args.compose or episode.transport == 'inproc'):
+        raise UsageError('--per-drone runs a process per drone: drop --compose and --transport '
+                         'inproc')
     if args.prefix and (args.compose or episode.transport == 'inproc'):
         raise UsageError('--prefix applies to one process per node: drop --compose and '
                          '--transport inproc')
@@ -307,7 +315,7 @@ def _check_args(args):
     except (FileNotFoundError, ValueError) as error:
         raise UsageError(str(error)) from None
     cores = len(os.sched_getaffinity(0))
-    processes = 3 * scenario.n_drones + 2
+    processes = (1 if args.per_drone else 3) * scenario.n_drones + 2
     if episode.transport == 'ros' and not args.compose and args.startup_timeout is None and \
             processes > PROCESSES_PER_CORE * cores:
         raise UsageError(
@@ -347,10 +355,15 @@ def startup_limit_s(args, scenario):
 
 def _plan(args, scenario_file, scenario, model):
     """Return the NodeSpecs of the graph this command line flies."""
-    return plan_graph(scenario_file, scenario, args.episode, recording=args.record,
-                      markers=args.markers, params_file=args.params_file,
-                      startup_timeout_s=startup_limit_s(args, scenario) + 30.0,
-                      until_stopped=args.until_stopped)
+    specs = plan_graph(scenario_file, scenario, args.episode, recording=args.record,
+                       markers=args.markers, params_file=args.params_file,
+                       startup_timeout_s=startup_limit_s(args, scenario) + 30.0,
+                       until_stopped=args.until_stopped)
+    if args.per_drone:
+        from swarm_sim.tools.drone_stack import group_by_drone
+
+        specs = group_by_drone(specs, Path(args.output) / 'logs' / 'stacks')
+    return specs
 
 
 def dry_run(args, scenario_file, scenario, model):
@@ -384,6 +397,7 @@ def _summary_base(args, scenario, model, transport):
         'n_drones': scenario.n_drones, 'controller': episode.controller, 'model': model,
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
+        'per_drone': bool(args.per_drone) if transport == 'ros' else None,
         'batched': bool(args.batched) if transport == 'inproc' else None,
         'noise': asdict(episode.noise), 'filter_sigma': episode.perception.filter_sigma,
         'filter_motion': episode.perception.filter_motion,

@@ -280,6 +280,13 @@ def run_ros(args, scenario_file, scenario, model, reward):
     from rclpy.signals import SignalHandlerOptions
 
     specs = _plan(args, scenario_file, scenario, model)
+    nodes = sum(len(getattr(spec, 'members', (spec,))) for spec in specs)
+    if args.per_drone:
+        from swarm_sim.tools.drone_stack import StackSpec, write_stack
+
+        for spec in specs:
+            if isinstance(spec, StackSpec):
+                write_stack(spec)
     if not args.compose:
         # Before this process's own participant: it and every node process discover alike.
         env, note = discovery_environment(len(specs) + 1, Path(args.output) / 'logs')
@@ -338,7 +345,7 @@ def run_ros(args, scenario_file, scenario, model, reward):
             failure = f'{error}; see its log in {Path(args.output) / "logs"}'
         if live is not None:
             progress.log(f'live: open Foxglove and connect to {live.url}', always=True)
-        progress.log(f'{len(specs)} nodes {"composed in one process" if args.compose else "in "}'
+        progress.log(f'{nodes} nodes {"composed in one process" if args.compose else "in "}'
                      f'{"" if args.compose else f"{len(specs)} processes"}; '
                      f'{scenario.n_drones} drones, {args.episode.controller} ({model}), '
                      f'{scenario.clock}, noise {args.episode.noise.position_sigma:g}')

@@ -205,7 +205,10 @@ def missions(args):
     args.controllers = list(dict.fromkeys(map(tuple, args.controllers)))
     if anchor not in args.controllers:
         args.controllers.append(anchor)
-    args.duration, args.failure_plots = None, 0
+    if args.duration is not None:
+        return _usage_error('--duration: a mission lasts until its last leg ends (each go_to '
+                            'has its timeout); drop --duration')
+    args.failure_plots = 0
     try:
         _validate_generalization(args, MISSION_OFFSET)
         seeds = seed_range(args.seeds, args.episodes, MISSION_OFFSET + args.offset)
