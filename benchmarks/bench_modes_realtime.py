@@ -46,7 +46,8 @@ def fly(n, mode, seconds):
         summary = json.loads(path.read_text())
     sim = summary['diagnostics'].get('/sim', {})
     return {'drones': n, 'mode': mode, 'exit_code': out.returncode, 'wall_s': round(wall, 1),
-            'missed_periods': sim.get('missed periods'), 'late_inputs': summary['late_inputs'],
+            # the counter is absent from /sim's status until a period is missed
+            'missed_periods': sim.get('missed periods', 0), 'late_inputs': summary['late_inputs'],
             'start_wait_s': summary['start_wait_s'],
             'ready_s': (summary.get('startup') or {}).get('ready_s'),
             'real_time_factor': summary['real_time_factor'],
