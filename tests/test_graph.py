@@ -101,7 +101,7 @@ def test_a_process_per_drone_flies_the_episode_of_a_process_per_node(flights, tm
     """``--per-drone``: each drone's relay, controller and PID in one process of its own."""
     result, summary, states = swarm_up(tmp_path, '--per-drone')
     assert_reached_goal_safely(result, summary, states)
-    assert summary['per_drone'] is True and summary['composed'] is False
+    assert summary['process_per_drone'] is True and summary['composed'] is False
     logs = sorted(p.name for p in (tmp_path / 'logs').glob('*.log'))
     assert [name for name in logs if name.startswith('drone')] == \
         [f'drone{i}_stack.log' for i in range(5)], logs

@@ -397,7 +397,7 @@ def _summary_base(args, scenario, model, transport):
         'n_drones': scenario.n_drones, 'controller': episode.controller, 'model': model,
         'seed': scenario.seed, 'clock': scenario.clock, 'transport': transport,
         'composed': bool(args.compose) if transport == 'ros' else None,
-        'per_drone': bool(args.per_drone) if transport == 'ros' else None,
+        'process_per_drone': bool(args.per_drone) if transport == 'ros' else None,
         'batched': bool(args.batched) if transport == 'inproc' else None,
         'noise': asdict(episode.noise), 'filter_sigma': episode.perception.filter_sigma,
         'filter_motion': episode.perception.filter_motion,
