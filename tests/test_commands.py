@@ -50,6 +50,7 @@ class Client:
         self.fly_to = ActionClient(node, FlyTo, '/swarm/fly_to')
         self.goal_pub = node.create_publisher(PointStamped, '/swarm/goal', 10)
         self.state = None
+        self.positions = {}   # step -> (N, 3): every state heard
         self.events = []
         self.observed = {i: [] for i in range(N)}   # (stamp ns, goal xy, obstacles) per tick
         self.rpm = []
@@ -69,8 +70,10 @@ class Client:
                       'SwarmEvent': SwarmEvent}
 
     def _on_state(self, msg):
+        position = np.array(msg.positions).reshape(-1, 3)
+        self.positions[msg.step] = position
         if self.state is None or msg.step > self.state[0]:
-            self.state = (msg.step, np.array(msg.positions).reshape(-1, 3))
+            self.state = (msg.step, position)
 
     def spin_until(self, done, timeout_s=60.0):
         import time
@@ -108,12 +111,14 @@ class Client:
         self.spin_until(lambda: self.goal_pub.get_subscription_count() > 0)
         self.goal_pub.publish(msg)
 
-    def event(self, kind, after=0):
-        """Return the first event of ``kind`` at index ``after`` or later, spinning for it."""
+    def event(self, kind, after=0, detail=''):
+        """Return the first event of ``kind`` at index ``after`` or later whose detail starts
+        with ``detail``, spinning for it."""
         found = []
 
         def seen():
-            found[:] = [e for e in self.events[after:] if e.kind == kind]
+            found[:] = [e for e in self.events[after:]
+                        if e.kind == kind and e.detail.startswith(detail)]
             return bool(found)
 
         self.spin_until(seen)
@@ -176,7 +181,7 @@ def test_the_swarm_takes_off_flies_to_goals_around_obstacles_and_lands_on_comman
     # observed_world stamped at the first tick at or after the command's step has it.
     mark = len(c.events)
     c.publish_goal(-1.0, 3.0)
-    applied = c.event(t['SwarmEvent'].COMMAND, mark)
+    applied = c.event(t['SwarmEvent'].COMMAND, mark, '/swarm/goal')
     t_ns = applied.header.stamp.sec * 10**9 + applied.header.stamp.nanosec
     tick_ns = 10**9 // CTRL_HZ
     first_tick = -(-t_ns // tick_ns) * tick_ns
@@ -214,9 +219,16 @@ def test_the_swarm_takes_off_flies_to_goals_around_obstacles_and_lands_on_comman
     result = c.result(handle)
     assert result.outcome == t['FlyTo'].Result.CANCELED, result.message
 
-    # Landing: every drone on the ground, within 0.1 m of below where it was, rotors stopped.
-    above = c.state[1][:, :2].copy()
+    # Landing: every drone on the ground, within 0.1 m of below where it was when its descent
+    # began (the first controller tick after the step the command took effect at; the swarm
+    # still flies while the request travels), rotors stopped.
+    mark = len(c.events)
     assert c.call(c.land, duration=2.0).success
+    applied = c.event(t['SwarmEvent'].COMMAND, mark, 'land all')
+    ticks = PID_HZ // CTRL_HZ
+    begins = (applied.step // ticks + 1) * ticks
+    c.spin_until(lambda: begins in c.positions)
+    above = c.positions[begins][:, :2]
     c.spin_until(lambda: (c.heights() <= LANDED_Z).all())
     mark = len(c.rpm)
     c.spin_until(lambda: len(c.rpm) > mark + 10)
