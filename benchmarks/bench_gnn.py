@@ -6,8 +6,11 @@
 Per tick: one drone (B = 1) perceiving E entities (goal + obstacles + other drones), NumPy in,
 NumPy out, exactly as the controller node calls ``GnnPolicy.command``. Batched: 1000 swarms in
 one call, through ``command_swarm`` (whole swarms, perfect perception) and through ``command``
-(every drone's own view, as with per-drone noise). Each figure is the median over ``--repeats``
-runs, with the min and max of those runs.
+(every drone's own view, as with per-drone noise). Swarm tick: one swarm of N drones on a
+0.5 m grid (as packed as at the goal: up to 28 neighbours within the 1.5 m sensing radius), with
+two obstacles, every drone's own view in one ``command`` call: the batched in-process runner's
+call each controller tick (``swarm_sim.core.pipeline.SwarmPipeline``). Each figure is the median
+over ``--repeats`` runs, with the min and max of those runs.
 """
 
 import argparse
@@ -64,6 +67,25 @@ def bench_tick(policy, entities, iters, repeats, rng):
             'median_ms': summarise(medians), 'p99_ms': summarise(p99s)}
 
 
+def bench_swarm_tick(policy, n_drones, iters, repeats, rng):
+    side = int(np.ceil(np.sqrt(n_drones)))
+    grid = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)
+    boids = np.concatenate([grid[:n_drones] * 0.5, rng.uniform(-0.5, 0.5, (n_drones, 2))], -1)
+    obstacles = np.array([[[-1.0, 1.0], [1.0, -1.0]]])
+    views = local_views(boids[None], np.array([[6.0, 6.0]]), obstacles, np.full((1, 2), 0.3))
+    for _ in range(10):
+        policy.command(*views)
+    medians = []
+    for _ in range(repeats):
+        times = np.empty(iters)
+        for i in range(iters):
+            t0 = time.perf_counter()
+            policy.command(*views)
+            times[i] = time.perf_counter() - t0
+        medians.append(float(np.median(times)) * 1e3)
+    return {'drones': n_drones, 'median_ms': summarise(medians)}
+
+
 def bench_batched(policy, n_swarms, n_drones, repeats, rng):
     boids, goal, obstacles, radii = scenario(rng, n_swarms, n_drones, 1)
     mask = np.ones(boids.shape[:2], bool)
@@ -98,12 +120,18 @@ def main(argv=None):
     policy = GnnPolicy.from_checkpoint(args.model)
     result = {'model': policy.source, 'threads': args.threads, 'torch': torch.__version__,
               'tick': [bench_tick(policy, e, args.iters, args.repeats, rng) for e in (5, 10, 20)],
+              'swarm_tick': [bench_swarm_tick(policy, n, max(args.iters // 10, 20), args.repeats,
+                                              rng) for n in (20, 50, 100)],
               'batched': [bench_batched(policy, args.swarms, n, args.repeats, rng)
                           for n in (5, 20)]}
     for t in result['tick']:
         m, q = t['median_ms'], t['p99_ms']
         print(f"tick, {t['entities']:2d} entities: median {m['median']:.3f} ms "
               f"(min {m['min']:.3f}, max {m['max']:.3f}), p99 {q['median']:.3f} ms")
+    for t in result['swarm_tick']:
+        m = t['median_ms']
+        print(f"swarm tick, {t['drones']:3d} drones' own views in one call: median "
+              f"{m['median']:.2f} ms (min {m['min']:.2f}, max {m['max']:.2f})")
     for b in result['batched']:
         for name in ('command_swarm', 'command_local_views'):
             s = b[f'{name}_ms']

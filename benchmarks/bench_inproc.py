@@ -10,7 +10,9 @@ reports, per N, the real-time factor (sim time / wall time) of
 - ``per_drone``: the runner as the controller nodes call the policy, once per drone a tick;
 - ``batched``: the runner with one policy call for the swarm a tick (``LoopParams.batched``);
 
-with the share of the runner's wall time spent in the policy. The three alternate within each
+with the share of the runner's wall time spent in the policy. The runner's figures time its
+flight loop, as the core's do (``*_whole_call``: the whole ``fly`` call, building the physics
+world included, as ``swarm_up --transport inproc`` reports it). The three alternate within each
 repeat; ratios to the core are taken within a repeat and reported as medians, so a slow spell
 of the machine cancels out.
 
@@ -49,7 +51,12 @@ class _Timed:
 
 
 def fly_once(n, seconds, noise, batched, policy):
-    """Return (real-time factor, share of wall time in the policy, metrics) of one flight."""
+    """Return (real-time factor, policy's share, metrics, whole-call real-time factor).
+
+    The real-time factor and the policy's share are of the flight loop, as the core's figure is
+    (``run_once`` builds its world before the clock starts); the whole call's also counts
+    building the physics world (about 0.3 s for 100 drones).
+    """
     from swarm_sim.core.episode import fly, LoopParams
     from swarm_sim.core.resources import scenario_path
     from swarm_sim.core.safety import SafetyParams
@@ -62,7 +69,8 @@ def fly_once(n, seconds, noise, batched, policy):
         safety=SafetyParams())
     timed = _Timed(policy)
     result = fly(scenario, timed, spec, loop=LoopParams(batched=batched))
-    return seconds / result.wall_time_s, timed.seconds / result.wall_time_s, result.metrics
+    return (seconds / result.flight_time_s, timed.seconds / result.flight_time_s,
+            result.metrics, seconds / result.wall_time_s)
 
 
 def main(argv=None):
@@ -101,6 +109,8 @@ def main(argv=None):
                          'policy_share_batched': batched[1],
                          'per_drone_ratio': per_drone[0] / core,
                          'batched_ratio': batched[0] / core,
+                         'per_drone_whole_call': per_drone[3], 'batched_whole_call': batched[3],
+                         'batched_whole_call_ratio': batched[3] / core,
                          'collisions': [per_drone[2]['collisions'], batched[2]['collisions']]})
         med = {k: statistics.median(r[k] for r in runs) for k in runs[0]
                if k != 'collisions'}

@@ -102,6 +102,9 @@ def markdown(results):
         for row in gnn['tick']:
             lines.append(f'| one drone, {row["entities"]} perceived entities | '
                          f'{_fmt(row["median_ms"], "", 3)} | {_fmt(row["p99_ms"], "", 3)} |')
+        for row in gnn.get('swarm_tick', []):
+            lines.append(f'| one swarm of {row["drones"]} drones, own views, one call | '
+                         f'{_fmt(row["median_ms"], "", 2)} | |')
         for row in gnn['batched']:
             s = row['command_local_views_ms']
             lines.append(f'| {row["swarms"]} swarms x {row["drones_per_swarm"]} drones, '

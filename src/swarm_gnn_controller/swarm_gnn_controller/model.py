@@ -96,8 +96,14 @@ class MessageFunction(nn.Module):
 
     def forward(self, x: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
         """Map x (B, N, F_node) and f (B, N, K, F_k) to messages (B, N, K, H)."""
-        h = torch.relu(self.receiver(x)[:, :, None] + self.edge(f))
-        return self.rest(h)
+        if torch.is_grad_enabled():
+            return self.rest(torch.relu(self.receiver(x)[:, :, None] + self.edge(f)))
+        # Inference: the same values in place, sparing the (B, N, K, H) temporaries
+        # (a swarm's batch of drones allocates megabytes per layer otherwise).
+        h = torch.relu_(self.edge(f).add_(self.receiver(x)[:, :, None]))
+        for layer in self.rest:
+            h = torch.relu_(h) if isinstance(layer, nn.ReLU) else layer(h)
+        return h
 
 
 class SwarmNet(nn.Module):
@@ -137,7 +143,11 @@ class SwarmNet(nn.Module):
         for kind in self.cfg.kinds:
             feats, mask = edges[kind]
             e = self.messages[kind](x, feats)  # (B, N, K, H)
-            e = torch.where(mask[..., None], e, 0.0).sum(dim=2)  # (B, N, H)
+            if torch.is_grad_enabled():
+                e = torch.where(mask[..., None], e, 0.0)
+            else:   # the same values in place (see MessageFunction.forward)
+                e = e.masked_fill_(~mask[..., None], 0.0)
+            e = e.sum(dim=2)  # (B, N, H)
             total = total + e
             if self.cfg.aggregation == 'sum_mean':
                 count = mask.sum(dim=2, keepdim=True).clamp_min(1)  # (B, N, 1)

@@ -20,7 +20,7 @@ from swarm_sim.core.mission import mission_time_limit, MissionRunner
 from swarm_sim.core.noise import NoiseChannel, Observation
 from swarm_sim.core.physics import DRONE_DRONE, SwarmPhysics
 from swarm_sim.core.pid import DronePid, VelocityPid
-from swarm_sim.core.pipeline import DronePipeline, step_batch
+from swarm_sim.core.pipeline import DronePipeline, SwarmPipeline
 from swarm_sim.core.reward import EpisodeMetrics, RewardParams
 
 
@@ -31,7 +31,7 @@ class LoopParams:
     ctrl_max_speed: float = 1.5      # [m/s] controller node's max_speed
     pid_max_speed: float = 2.0       # [m/s] PID node's max_speed
     setpoint_timeout_s: float = 0.5  # [s] PID node's setpoint_timeout_s
-    #: One policy call for all drones per controller tick (pipeline.step_batch) and one
+    #: One policy call for all drones per controller tick (pipeline.SwarmPipeline) and one
     #: vectorised PID (pid.VelocityPid) per PID step, instead of one of each per drone as the
     #: nodes make them: several times faster, equal to the per-drone loop to float rounding.
     batched: bool = False
@@ -47,7 +47,8 @@ class EpisodeResult:
     metrics: dict           # the metric keys of summary.json
     contacts: list = field(default_factory=list)   # physics.ContactEvent of the episode
     contact_log: list = field(default_factory=list)  # [time_s, [drone ids]] of each collision
-    wall_time_s: float = 0.0
+    wall_time_s: float = 0.0      # [s] the whole call, building the physics world included
+    flight_time_s: float = 0.0    # [s] the flight loop alone (tick after tick)
     legs: list | None = None   # a mission's per-leg results (MissionRunner.results)
 
 
@@ -92,7 +93,7 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
                                loop.ctrl_max_speed, filter_motion=perception.filter_motion)
                  for i in ids]
     flying = [i for i in ids if i not in dead_controllers]
-    flying_pipelines = [pipelines[i] for i in flying]
+    swarm = SwarmPipeline([pipelines[i] for i in flying]) if loop.batched and flying else None
     guards = [SetpointGuard(loop.setpoint_timeout_s, loop.pid_max_speed) for _ in ids]
     holds = [PlanHold() for _ in ids]
     pids = (VelocityPid(n, pid_hz=sc.pid_hz) if loop.batched else
@@ -102,6 +103,7 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
     reward_every = max(1, round(sc.pid_hz / reward.reward_hz))
     positions, velocities, contacts = [], [], []
     with SwarmPhysics.from_scenario(sc) as physics:
+        flight_started = time.perf_counter()
         for k in range(max_step + 1):
             state = physics.state()
             t_ns, t_s = k * period_ns, k / sc.pid_hz
@@ -113,6 +115,8 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
                 metrics.retarget(world)
                 for pipeline in pipelines:
                     pipeline.new_world()
+                if swarm is not None:
+                    swarm.new_world()
             positions.append(state.position)
             velocities.append(state.velocity)
             metrics.add_state(t_s, state.position, score=k % reward_every == 0)
@@ -126,8 +130,8 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
                 seen = [channels[i].observe(ids, state.position, state.velocity, world.goal,
                                             world.obstacle_centres) for i in ids]
                 owns = np.c_[state.position[:, :2], state.velocity[:, :2]]
-                if loop.batched and flying:
-                    commands = step_batch(flying_pipelines, k / sc.pid_hz, owns[flying], ids,
+                if swarm is not None:
+                    commands = swarm.step(k / sc.pid_hz, owns[flying], ids,
                                           [seen[i] for i in flying], world.obstacle_radii,
                                           truth=truth)
                 else:
@@ -164,8 +168,10 @@ def fly(scenario, policy, spec, reward=None, loop=None, dead_controllers=(), mis
                 metrics.add_collision(t_next, event.a, other)
                 if runner is not None:
                     runner.add_contacts(1)
+        flight_time_s = time.perf_counter() - flight_started
     return EpisodeResult(
         t=np.arange(len(positions)) / sc.pid_hz, position=np.array(positions),
         velocity=np.array(velocities), metrics=metrics.summary(), contacts=contacts,
         contact_log=metrics.contacts, wall_time_s=time.perf_counter() - started,
+        flight_time_s=flight_time_s,
         legs=None if runner is None else runner.results)

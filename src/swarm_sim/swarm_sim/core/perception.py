@@ -139,22 +139,31 @@ class ObservationFilter:
         self._rows = (len(position), len(obstacles))
         if self.sigma == 0.0:
             return position, velocity, goal, obstacles
+        static = np.concatenate([goal[None, :2], obstacles[:, :2]])
+        static = self._track_rows(t, ids, position, velocity, static)
+        goal[:2], obstacles[:, :2] = static[0], static[1:]
+        return position, velocity, goal, obstacles
+
+    def _track_rows(self, t, ids, position, velocity, static):
+        """Filter the others' rows and the static rows; return the static estimates (S, 2).
+
+        ``position`` and ``velocity`` (K, 3) are filtered in place (their horizontal part),
+        ``static`` (S, 2) is the goal and the obstacles. Every row is its own track (the others' keyed by ``ids``): :class:`SwarmFilter` hands
+        the rows of many drones at once.
+        """
         ids = np.asarray(ids)
         dt = 0.0 if self._t is None else float(t) - self._t
         if dt < 0:
             self.reset()   # time went back: a new episode
             dt = 0.0
         self._t = float(t)
-        z = np.stack([position[:, :2], velocity[:, :2]], axis=-1)   # (N, 2, 2)
+        z = np.stack([position[:, :2], velocity[:, :2]], axis=-1)   # (K, 2, 2)
         if self.motion == 'imm':
             self._track_others_imm(ids, z, dt)
         else:
             self._track_others(ids, z, dt)
         position[:, :2], velocity[:, :2] = self._x[..., 0], self._x[..., 1]
-        static = np.concatenate([goal[None, :2], obstacles[:, :2]])
-        static = self._track_static(static, dt)
-        goal[:2], obstacles[:, :2] = static[0], static[1:]
-        return position, velocity, goal, obstacles
+        return self._track_static(static, dt)
 
     def _track_others(self, ids, z, dt):
         r = self.sigma ** 2
@@ -248,6 +257,74 @@ class ObservationFilter:
         x = x + gain * (z - x)
         self._static = (x, (1.0 - gain) * p)
         return x.copy()
+
+
+class SwarmFilter:
+    """The :class:`ObservationFilter` of each of B drones, run as one (no ROS).
+
+    For the in-process runner, where every drone observes the whole swarm at the same instant:
+    each drone's rows (the others, its goal and obstacles) are tracks of their own, so the B
+    filters' rows are filtered together as one filter's, row by row the same arithmetic. The
+    estimates and stds equal B :class:`ObservationFilter` s' to the bit (tested). Arguments as
+    for :class:`ObservationFilter`.
+    """
+
+    def __init__(self, sigma, accel_sigma=ACCEL_SIGMA, motion='cv'):
+        self._rows = ObservationFilter(sigma, accel_sigma, motion)
+        self.sigma = self._rows.sigma
+        self._shape = (0, 0, 0)   # (drones, others, obstacles) of the last call
+
+    def reset(self):
+        """Forget every track (a new episode)."""
+        self._rows.reset()
+
+    def forget_world(self):
+        """Forget every drone's goal and obstacle estimates (the world changed)."""
+        self._rows.forget_world()
+
+    def __call__(self, t, ids, position, velocity, goal, obstacle_centres):
+        """Return the filtered (position, velocity, goal, obstacle_centres) of B drones at ``t``.
+
+        ``ids`` (N,) the rows every drone observes, ``position`` and ``velocity`` (B, N, 3),
+        ``goal`` (B, 3), ``obstacle_centres`` (B, M, 3): drone b's observation in row b.
+        """
+        position = np.array(position, dtype=float)
+        velocity = np.array(velocity, dtype=float)
+        goal = np.array(goal, dtype=float)
+        obstacles = np.array(obstacle_centres, dtype=float)
+        b, n, _ = position.shape
+        obstacles = obstacles.reshape(b, -1, 3)
+        self._shape = (b, n, obstacles.shape[1])
+        if self.sigma == 0.0:
+            return position, velocity, goal, obstacles
+        ids = np.asarray(ids)
+        # One track per (drone, row): drone b's row of id i is track b * span + i.
+        span = int(ids.max(initial=0)) + 1
+        tracks = (np.arange(b)[:, None] * span + ids[None]).reshape(-1)
+        rows_p, rows_v = position.reshape(b * n, 3), velocity.reshape(b * n, 3)
+        static = np.concatenate([goal[:, None, :2], obstacles[..., :2]], axis=1)
+        static = self._rows._track_rows(t, tracks, rows_p, rows_v, static.reshape(-1, 2))
+        static = static.reshape(b, -1, 2)
+        goal[:, :2], obstacles[..., :2] = static[:, 0], static[:, 1:]
+        return rows_p.reshape(b, n, 3), rows_v.reshape(b, n, 3), goal, obstacles
+
+    def position_std(self):
+        """Return ``(others (B, N), obstacles (B, M))``: :meth:`ObservationFilter.position_std`."""
+        b, n, m = self._shape
+        f = self._rows
+        if self.sigma == 0.0 or f._p is None:
+            return np.zeros((b, n)), np.zeros((b, m))
+        others = np.sqrt(f._p[:, :, 0, 0].max(axis=1)).reshape(b, n)
+        obstacles = np.sqrt(f._static[1].reshape(b, m + 1, 2)[:, 1:].max(axis=2))
+        return others, obstacles
+
+    def velocity_std(self):
+        """Return ``(others (B, N))``, as :meth:`ObservationFilter.velocity_std`."""
+        b, n, _ = self._shape
+        f = self._rows
+        if self.sigma == 0.0 or f._p is None:
+            return np.zeros((b, n))
+        return np.sqrt(f._p[:, :, 1, 1].max(axis=1)).reshape(b, n)
 
 
 def _kalman_step(x, p, z, f, q, r):

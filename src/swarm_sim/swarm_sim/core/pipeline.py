@@ -18,12 +18,14 @@ world:
 
 :meth:`perceive` and :meth:`guard` are steps 1-2's inputs and steps 3-4 on their own, for a
 caller that evaluates the policy for many drones in one batch (the RL environment).
+:class:`SwarmPipeline` runs B drones' pipelines as one (the batched in-process runner): one
+filter pass, one policy call and one shield pass for the swarm, each drone's view its own.
 """
 
 import numpy as np
 
 from swarm_sim.core.guards import clip_speed
-from swarm_sim.core.perception import ObservationFilter
+from swarm_sim.core.perception import ObservationFilter, SwarmFilter
 from swarm_sim.core.policy import uses_uncertainty
 from swarm_sim.core.safety import SafetyParams, shield, shield_batch
 from swarm_sim.core.view import DroneView
@@ -154,26 +156,99 @@ def stack_inputs(rows):
     return {key: np.concatenate([row[key] for row in rows]) for key in rows[0]}
 
 
-def step_batch(pipelines, t_s, owns, ids, observations, obstacle_radii, truth=None):
-    """Return the commands (B, 2) [m/s] of B drones' pipelines in one call of their policy.
+class SwarmPipeline:
+    """The pipelines of B drones run as one, for the in-process runner (no ROS).
 
-    ``pipelines`` share one policy; ``owns`` (B, 4) and ``observations`` (B Observations) are
-    each drone's own state and relay view of the swarm ``ids``, ``truth`` as for
-    :meth:`DronePipeline.step`. Each drone is filtered by its own pipeline; the policy sees the
-    B views at once (one forward pass of a network instead of B), and the shield and clip run
-    over the B commands in one pass (:func:`guard_batch`, equal to each pipeline's to the bit).
+    ``pipelines`` (B :class:`DronePipeline`) share one policy and one filter setting; each drone
+    observes the whole swarm at the same instant (the runner's relays), its own row once. Per
+    tick, :meth:`step`
+
+    1. filters the B observations as one (:class:`~swarm_sim.core.perception.SwarmFilter`:
+       each drone's estimates and stds are its own filter's, to the bit);
+    2. calls the policy once for the B views (one forward pass of a network instead of B);
+    3. shields and clips the B commands in one pass (:func:`guard_batch`, equal to each
+       pipeline's to the bit).
+
     A batched matrix product sums in another order than B single ones, so a command can differ
     from :meth:`DronePipeline.step`'s in the last bits (the tests bound it); each drone still
-    sees only its own view.
+    sees only its own view. After a step, each pipeline's :attr:`DronePipeline.view` is its
+    drone's.
     """
-    policy = pipelines[0].policy
-    inputs = stack_inputs([p.perceive(t_s, own, ids, o, obstacle_radii)
-                           for p, own, o in zip(pipelines, owns, observations, strict=True)])
-    see_truth = pipelines[0]._see_truth
-    if see_truth is not None and truth is not None:
-        see_truth(**stack_inputs([p.truth_inputs(own, ids, truth, obstacle_radii)
-                                  for p, own in zip(pipelines, owns, strict=True)]))
-    return guard_batch(pipelines, policy.command(**inputs))
+
+    def __init__(self, pipelines):
+        first = pipelines[0]
+        settings = {(id(p.policy), p.filter.sigma, p.filter.accel_sigma, p.filter.motion)
+                    for p in pipelines}
+        if len(settings) != 1:
+            raise ValueError('SwarmPipeline: every pipeline needs the same policy and filter')
+        self.pipelines = list(pipelines)
+        self.policy = first.policy
+        self.filter = SwarmFilter(first.filter.sigma, first.filter.accel_sigma,
+                                  first.filter.motion)
+        self.drone_ids = np.array([p.drone_id for p in pipelines])
+
+    def reset(self):
+        """Forget the previous episode (every filter's tracks)."""
+        self.filter.reset()
+        for pipeline in self.pipelines:
+            pipeline.reset()
+
+    def new_world(self):
+        """Estimate the world afresh from the next observations (the goal or obstacles changed)."""
+        self.filter.forget_world()
+
+    def perceive(self, t_s, owns, ids, observations, obstacle_radii):
+        """Filter the B observations; return the policy's keyword arguments for the B drones.
+
+        Arguments as for :meth:`step`; each pipeline's view is set as its
+        :meth:`DronePipeline.perceive` would set it.
+        """
+        ids, radii = np.asarray(ids), np.asarray(obstacle_radii, dtype=float)
+        o = observations
+        position, velocity, goal, obstacles = self.filter(
+            t_s, ids, [x.position for x in o], [x.velocity for x in o], [x.goal for x in o],
+            [np.asarray(x.obstacle_centres, dtype=float).reshape(-1, 3) for x in o])
+        (position_std, obstacle_std), velocity_std = (self.filter.position_std(),
+                                                      self.filter.velocity_std())
+        owns = np.asarray(owns, dtype=float)
+        for b, pipeline in enumerate(self.pipelines):
+            pipeline._view = DroneView(
+                owns[b], ids, position[b], obstacles[b], radii, velocity=velocity[b],
+                goal=goal[b], position_std=position_std[b], velocity_std=velocity_std[b],
+                obstacle_std=obstacle_std[b])
+        others = ids[None] != self.drone_ids[:, None]   # (B, N): every row but the drone's
+        b, n = others.shape
+        uncertain = self.pipelines[0].uncertain
+        if not (others.sum(axis=1) == n - 1).all():   # not each drone's own row once
+            return stack_inputs([policy_inputs(p.drone_id, p.view, uncertain)
+                                 for p in self.pipelines])
+        inputs = {
+            'own': owns,
+            'others': np.concatenate([position[others].reshape(b, n - 1, 3)[..., :2],
+                                      velocity[others].reshape(b, n - 1, 3)[..., :2]], axis=2),
+            'others_mask': np.ones((b, n - 1), dtype=bool),
+            'goal': goal[:, :2],
+            'obstacles': obstacles[..., :2],
+            'obstacle_radii': np.broadcast_to(radii, (b, len(radii))).copy(),
+        }
+        if uncertain:
+            inputs['others_std'] = np.stack([position_std[others].reshape(b, n - 1),
+                                             velocity_std[others].reshape(b, n - 1)], axis=2)
+        return inputs
+
+    def step(self, t_s, owns, ids, observations, obstacle_radii, truth=None):
+        """Return the commands (B, 2) [m/s] of the B drones for one tick.
+
+        ``owns`` (B, 4) each drone's own x, y, vx, vy (perfect), ``observations`` (B
+        :class:`~swarm_sim.core.noise.Observation`) each drone's relay view of the swarm
+        ``ids``, ``obstacle_radii`` (M,); ``truth`` as for :meth:`DronePipeline.step`.
+        """
+        inputs = self.perceive(t_s, owns, ids, observations, obstacle_radii)
+        see_truth = self.pipelines[0]._see_truth
+        if see_truth is not None and truth is not None:
+            see_truth(**stack_inputs([p.truth_inputs(own, ids, truth, obstacle_radii)
+                                      for p, own in zip(self.pipelines, owns, strict=True)]))
+        return guard_batch(self.pipelines, self.policy.command(**inputs))
 
 
 def guard_batch(pipelines, commands):

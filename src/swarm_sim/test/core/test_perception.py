@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from swarm_sim.core.perception import ObservationFilter
+from swarm_sim.core.perception import MOTIONS, ObservationFilter, SwarmFilter
 
 
 DT = 0.2   # the controller period [s]
@@ -109,3 +109,43 @@ def test_position_std_shrinks_as_observations_accumulate_and_is_zero_unfiltered(
     np.testing.assert_array_equal(off.position_std()[0], np.zeros(3))
     np.testing.assert_array_equal(off.position_std()[1], np.zeros(1))
     np.testing.assert_array_equal(off.velocity_std(), np.zeros(3))
+
+
+@pytest.mark.parametrize('motion', MOTIONS)
+def test_a_swarm_filter_estimates_what_each_drones_filter_estimates_to_the_bit(motion):
+    """SwarmFilter (the batched runner's): B drones' views filtered as one, every estimate and
+    std equal to B ObservationFilters', over a noisy minute with the world forgotten mid-way."""
+    rng = np.random.default_rng(21)
+    b, n, m = 6, 6, 2
+    ids = np.arange(n)
+    singles = [ObservationFilter(0.8, motion=motion) for _ in range(b)]
+    swarm = SwarmFilter(0.8, motion=motion)
+    truth = rng.normal(0.0, 1.0, (n, 3))
+    for tick in range(300):
+        t = 0.2 * tick
+        truth[:, :2] += 0.2 * np.array([0.3, -0.1])
+        position = truth + rng.normal(0.0, 0.8, (b, n, 3))
+        velocity = np.array([0.3, -0.1, 0.0]) + rng.normal(0.0, 0.8, (b, n, 3))
+        goal = np.array([3.0, 2.0, 1.0]) + rng.normal(0.0, 0.8, (b, 3))
+        obstacles = np.array([[1.0, 0.0, 0.5], [0.0, 2.0, 0.5]]) + rng.normal(0.0, 0.8, (b, m, 3))
+        if tick == 150:
+            swarm.forget_world()
+            for f in singles:
+                f.forget_world()
+        got = swarm(t, ids, position, velocity, goal, obstacles)
+        stds = (*swarm.position_std(), swarm.velocity_std())
+        for k, f in enumerate(singles):
+            want = f(t, ids, position[k], velocity[k], goal[k], obstacles[k])
+            for mine, theirs in zip((*got, *stds), (*want, *f.position_std(), f.velocity_std()),
+                                    strict=True):
+                np.testing.assert_array_equal(mine[k], theirs)
+    assert swarm.position_std()[0].shape == (b, n) and swarm.position_std()[1].shape == (b, m)
+
+
+def test_a_swarm_filter_at_sigma_zero_passes_the_views_through():
+    rng = np.random.default_rng(22)
+    position, velocity = rng.normal(size=(3, 4, 3)), rng.normal(size=(3, 4, 3))
+    goal, obstacles = rng.normal(size=(3, 3)), rng.normal(size=(3, 1, 3))
+    got = SwarmFilter(0.0)(0.0, np.arange(4), position, velocity, goal, obstacles)
+    for mine, theirs in zip(got, (position, velocity, goal, obstacles), strict=True):
+        np.testing.assert_array_equal(mine, theirs)

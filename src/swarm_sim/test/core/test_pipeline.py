@@ -6,7 +6,7 @@ import pytest
 from swarm_sim.core.guards import clip_speed
 from swarm_sim.core.noise import Observation
 from swarm_sim.core.perception import ObservationFilter
-from swarm_sim.core.pipeline import DronePipeline, policy_inputs, step_batch
+from swarm_sim.core.pipeline import DronePipeline, policy_inputs, SwarmPipeline
 from swarm_sim.core.policy import Policy, uses_uncertainty
 from swarm_sim.core.safety import SafetyParams, shield
 from swarm_sim.core.view import DroneView
@@ -132,16 +132,33 @@ def test_guard_before_any_observation_is_an_error_and_reset_forgets_the_tracks()
 
 
 def test_a_batch_of_pipelines_commands_what_each_pipeline_commands():
-    """step_batch: each drone filtered, shielded and clipped by its own pipeline, the policy
-    called once for all; a policy that computes row by row gives the same bits."""
+    """SwarmPipeline: each drone filtered (in one pass), shielded and clipped as by its own
+    pipeline, the policy called once for all; a policy that computes row by row gives the same
+    bits, and every drone's view (estimates and stds) is its own pipeline's."""
     rng = np.random.default_rng(10)
     shared = TowardGoal()
-    batch = [DronePipeline(i, shared, 0.2, SafetyParams(distance=0.25)) for i in IDS]
+    batch = SwarmPipeline([DronePipeline(i, shared, 0.2, SafetyParams(distance=0.25))
+                           for i in IDS])
     single = [DronePipeline(i, TowardGoal(), 0.2, SafetyParams(distance=0.25)) for i in IDS]
     for tick in range(4):
+        if tick == 2:
+            batch.new_world()
+            for p in single:
+                p.new_world()
         owns = np.c_[rng.normal(0, 1, (3, 2)), rng.normal(0, 0.3, (3, 2))]
         seen = [observed(*swarm(rng)) for _ in IDS]
-        got = step_batch(batch, 0.2 * tick, owns, IDS, seen, RADII)
+        got = batch.step(0.2 * tick, owns, IDS, seen, RADII)
         want = [p.step(0.2 * tick, owns[i], IDS, seen[i], RADII) for i, p in enumerate(single)]
         np.testing.assert_array_equal(got, want)
+        for mine, theirs in zip(batch.pipelines, single, strict=True):
+            for field in ('position', 'velocity', 'goal', 'obstacle_centres'):
+                np.testing.assert_array_equal(getattr(mine.view, field),
+                                              getattr(theirs.view, field))
+            for a, b in zip(mine.view.stds(), theirs.view.stds(), strict=True):
+                np.testing.assert_array_equal(a, b)
     assert len(shared.calls) == 4 and shared.calls[0]['goal'].shape == (3, 2)   # one a tick
+
+
+def test_a_swarm_pipeline_needs_one_policy_and_one_filter():
+    with pytest.raises(ValueError, match='same policy and filter'):
+        SwarmPipeline([DronePipeline(0, TowardGoal(), 0.2), DronePipeline(1, TowardGoal(), 0.2)])
