@@ -148,8 +148,8 @@ class ObservationFilter:
         """Filter the others' rows and the static rows; return the static estimates (S, 2).
 
         ``position`` and ``velocity`` (K, 3) are filtered in place (their horizontal part),
-        ``static`` (S, 2) is the goal and the obstacles. Every row is its own track (the others' keyed by ``ids``): :class:`SwarmFilter` hands
-        the rows of many drones at once.
+        ``static`` (S, 2) is the goal and the obstacles. Every row is its own track (the
+        others' keyed by ``ids``): :class:`SwarmFilter` hands the rows of many drones at once.
         """
         ids = np.asarray(ids)
         dt = 0.0 if self._t is None else float(t) - self._t
