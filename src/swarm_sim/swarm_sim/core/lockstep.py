@@ -92,16 +92,31 @@ class StepBarrier:
         return False
 
     def arrived(self, drone):
-        """Note that ``drone``'s command for the current step came."""
+        """Note that ``drone``'s command for the current step came (its PID is up)."""
         self.received[drone] = True
+        self.live[drone] = True
 
     def live_check_due(self, now):
-        """Return whether it is time to ask the graph again which PIDs are up."""
+        """Return whether to ask the graph which of :meth:`waiting_for` 's PIDs are up.
+
+        Only a step that has waited ``live_check_s`` asks, and then once per ``live_check_s``:
+        a graph query walks every endpoint of the graph, and a step whose commands all come
+        in time needs none (a PID that answers is up, :meth:`arrived`).
+        """
+        if self.step_started is None or now - self.step_started <= self.live_check_s:
+            return False
         return self._live_checked is None or now - self._live_checked > self.live_check_s
 
-    def set_live(self, live, now):
-        """Take the graph's answer: ``live`` (n,) bool, whether each drone's PID is up."""
-        self.live = np.asarray(live, dtype=bool)
+    def waiting_for(self):
+        """Return the drones (ids) this step still waits for: live, responsive, no command."""
+        return np.flatnonzero(~self.received & self.live & ~self.unresponsive)
+
+    def set_live(self, live, now, drones=None):
+        """Take the graph's answer: whether each of ``drones`` (all: None) has its PID up."""
+        if drones is None:
+            self.live = np.array(live, dtype=bool)
+        else:
+            self.live[np.asarray(drones, dtype=int)] = np.asarray(live, dtype=bool)
         self._live_checked = now
 
     # -- decisions --------------------------------------------------------------------------

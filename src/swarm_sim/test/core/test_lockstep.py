@@ -76,13 +76,38 @@ def test_step_zero_waits_for_discovery_longer():
 def test_a_drone_whose_pid_is_gone_is_not_waited_for():
     b = barrier()
     b.published(100.0)
-    assert b.live_check_due(100.0)
-    b.set_live([True, False, True], 100.0)
-    assert not b.live_check_due(100.1) and b.live_check_due(100.3)
     b.arrived(0)
     b.arrived(2)
-    assert b.decide(100.05, step=1) == b.ADVANCE
+    # The graph is asked only once the step has waited live_check_s, about whom it waits for.
+    assert not b.live_check_due(100.1) and b.live_check_due(100.25)
+    assert b.waiting_for().tolist() == [1]
+    b.set_live([False], 100.25, drones=b.waiting_for())
+    assert not b.live_check_due(100.3) and b.live_check_due(100.5)
+    assert b.decide(100.25, step=1) == b.ADVANCE
     assert b.give_up().size == 0     # a dead drone is not marked unresponsive
+
+
+def test_a_step_whose_commands_come_in_time_asks_the_graph_nothing():
+    b = barrier()
+    b.published(100.0)
+    for drone in range(3):
+        b.arrived(drone)
+    b.advanced(100.05)
+    assert not b.live_check_due(100.2) and b.waiting_for().size == 3
+
+
+def test_a_drone_marked_gone_is_waited_for_again_once_its_command_comes():
+    b = barrier()
+    b.set_live([False, True, True], 100.0)
+    b.arrived(1)
+    b.arrived(2)
+    assert b.decide(100.01, step=1) == b.ADVANCE
+    b.advanced(100.01)
+    b.arrived(0)   # its PID is back: its command came
+    b.advanced(100.02)
+    b.arrived(1)
+    b.arrived(2)
+    assert not b.all_in() and b.waiting_for().tolist() == [0]
 
 
 def test_a_reset_waits_for_every_drone_again():

@@ -334,8 +334,13 @@ class SimNode(Node):
             self._advance()
             return
         if barrier.live_check_due(now):
-            # A drone whose PID is gone is not waited for (graph queries are not free).
-            barrier.set_live([self.count_publishers(t) > 0 for t in self.rpm_topics], now)
+            # A drone whose PID is gone is not waited for. Graph queries are not free (each
+            # walks the graph cache: at 50 drones composed, asking for every drone each 0.2 s
+            # took 4.6 % of the flight's samples under py-spy), so only a step that waits
+            # asks, and only about the drones it waits for.
+            waiting = barrier.waiting_for()
+            barrier.set_live([self.count_publishers(self.rpm_topics[i]) > 0 for i in waiting],
+                             now, drones=waiting)
         waited = barrier.waited(now)
         decision = barrier.decide(now, self.step)
         if decision == barrier.ADVANCE:
