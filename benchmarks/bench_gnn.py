@@ -46,13 +46,9 @@ def summarise(values):
     return {'median': statistics.median(values), 'min': min(values), 'max': max(values)}
 
 
-def bench_tick(policy, entities, iters, repeats, rng):
-    n_obstacles = 1
-    n_others = entities - 1 - n_obstacles
-    boids, goal, obstacles, radii = scenario(rng, 1, n_others + 1, n_obstacles)
-    args = local_views(boids, goal, obstacles, radii)
-    args = tuple(a[:1] for a in args)
-    for _ in range(200):
+def time_calls(policy, args, iters, repeats, warmup):
+    """Return each repeat's (median, p99) [ms] of ``iters`` calls of ``policy.command(*args)``."""
+    for _ in range(warmup):
         policy.command(*args)
     medians, p99s = [], []
     for _ in range(repeats):
@@ -63,6 +59,15 @@ def bench_tick(policy, entities, iters, repeats, rng):
             times[i] = time.perf_counter() - t0
         medians.append(float(np.median(times)) * 1e3)
         p99s.append(float(np.percentile(times, 99)) * 1e3)
+    return medians, p99s
+
+
+def bench_tick(policy, entities, iters, repeats, rng):
+    n_obstacles = 1
+    n_others = entities - 1 - n_obstacles
+    boids, goal, obstacles, radii = scenario(rng, 1, n_others + 1, n_obstacles)
+    args = local_views(boids, goal, obstacles, radii)
+    medians, p99s = time_calls(policy, tuple(a[:1] for a in args), iters, repeats, warmup=200)
     return {'entities': entities, 'others': n_others, 'obstacles': n_obstacles,
             'median_ms': summarise(medians), 'p99_ms': summarise(p99s)}
 
@@ -73,16 +78,7 @@ def bench_swarm_tick(policy, n_drones, iters, repeats, rng):
     boids = np.concatenate([grid[:n_drones] * 0.5, rng.uniform(-0.5, 0.5, (n_drones, 2))], -1)
     obstacles = np.array([[[-1.0, 1.0], [1.0, -1.0]]])
     views = local_views(boids[None], np.array([[6.0, 6.0]]), obstacles, np.full((1, 2), 0.3))
-    for _ in range(10):
-        policy.command(*views)
-    medians = []
-    for _ in range(repeats):
-        times = np.empty(iters)
-        for i in range(iters):
-            t0 = time.perf_counter()
-            policy.command(*views)
-            times[i] = time.perf_counter() - t0
-        medians.append(float(np.median(times)) * 1e3)
+    medians, _ = time_calls(policy, views, iters, repeats, warmup=10)
     return {'drones': n_drones, 'median_ms': summarise(medians)}
 
 
