@@ -77,6 +77,11 @@ class FlightPlans:
         """Return an independent copy."""
         return FlightPlans(*(a.copy() for a in (self.kind, self.t0, self.t1, self.z0, self.z1)))
 
+    def drone(self, i):
+        """Return drone ``i``'s plan alone (:class:`DronePlan`, what its PID node evaluates)."""
+        return DronePlan(int(self.kind[i]), *(float(a[i]) for a in (self.t0, self.t1, self.z0,
+                                                                     self.z1)))
+
     def phase(self, t_s):
         """Return each drone's phase (N,) at ``t_s``: one of GROUND .. LANDED.
 
@@ -103,6 +108,42 @@ class FlightPlans:
 
     def steers(self, t_s):
         """Whether each drone follows its controller's horizontal setpoint (N,): flying only."""
+        return self.phase(t_s) == FLYING
+
+
+@dataclass(frozen=True)
+class DronePlan:
+    """One drone's row of :class:`FlightPlans`, in Python numbers.
+
+    The same answers as the row's, to the bit (the same float operations), at the cost of a
+    few comparisons: a PID node evaluates its plan on every PID step.
+    """
+
+    kind: int
+    t0: float
+    t1: float
+    z0: float
+    z1: float
+
+    def phase(self, t_s):
+        """Return the drone's phase at ``t_s`` (:meth:`FlightPlans.phase`)."""
+        if self.kind == GROUND:
+            return GROUND
+        if self.kind == TAKEOFF:
+            return FLYING if t_s >= self.t1 else TAKEOFF if t_s >= self.t0 else GROUND
+        return LANDED if t_s >= self.t1 else LANDING if t_s >= self.t0 else FLYING
+
+    def altitude(self, t_s):
+        """Return the altitude setpoint [m] at ``t_s`` (:meth:`FlightPlans.altitude`)."""
+        s = min(max((t_s - self.t0) / max(self.t1 - self.t0, 1e-9), 0.0), 1.0)
+        return self.z0 + s * (self.z1 - self.z0)
+
+    def motors_on(self, t_s):
+        """Whether the rotors turn at ``t_s`` (:meth:`FlightPlans.motors_on`)."""
+        return self.phase(t_s) not in (GROUND, LANDED)
+
+    def steers(self, t_s):
+        """Whether the drone follows its horizontal setpoint at ``t_s`` (flying)."""
         return self.phase(t_s) == FLYING
 
 

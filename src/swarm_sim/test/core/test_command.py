@@ -8,6 +8,7 @@ import pytest
 from swarm_sim.core.command import (
     Commander,
     CommandError,
+    FlightPlans,
     FLYING,
     GROUND,
     GROUND_Z,
@@ -58,6 +59,24 @@ def test_a_takeoff_ramps_from_the_ground_and_a_landing_stops_the_rotors_on_it():
     assert c.plans.phase(6.0).tolist() == [FLYING, LANDED, FLYING]
     assert c.plans.motors_on(6.0).tolist() == [True, False, True]
     assert c.version == 2 and c.world.plans is c.plans and c.world.version == 2
+
+
+def test_one_drones_plan_answers_as_its_row_of_the_plans_to_the_bit():
+    """DronePlan (a PID node's, in Python numbers) against FlightPlans at many sim times."""
+    rng = np.random.default_rng(5)
+    n = 60
+    t0 = rng.uniform(0.0, 5.0, n)
+    plans = FlightPlans(rng.choice([GROUND, TAKEOFF, LANDING], n).astype(np.uint8), t0,
+                        t0 + rng.choice([0.0, 0.5, 2.0], n), rng.uniform(0.0, 1.0, n),
+                        rng.uniform(0.0, 1.0, n))
+    for t_s in np.r_[rng.uniform(-1.0, 9.0, 200), t0, plans.t1]:
+        t_s = float(t_s)
+        for i in range(n):
+            one = plans.drone(i)
+            assert one.phase(t_s) == plans.phase(t_s)[i]
+            assert one.steers(t_s) == plans.steers(t_s)[i]
+            assert one.motors_on(t_s) == plans.motors_on(t_s)[i]
+            assert one.altitude(t_s) == plans.altitude(t_s)[i]
 
 
 def test_next_tick_is_the_first_controller_tick_strictly_after():

@@ -132,8 +132,7 @@ class PidNode(Node):
         except MessageError as error:
             return self.health.reject('/swarm/world', str(error))
         i = self.drone_id
-        self.plan = None if plans is None or i >= len(plans.kind) else type(plans)(
-            *(a[i:i + 1] for a in (plans.kind, plans.t0, plans.t1, plans.z0, plans.z1)))
+        self.plan = None if plans is None or i >= len(plans.kind) else plans.drone(i)
 
     def _on_cmd(self, msg):
         try:
@@ -254,10 +253,10 @@ class PidNode(Node):
         motors = True
         if self.plan is not None:   # take-off, landing, on the ground
             t_s = t / 1e9
-            steers = bool(self.plan.steers(t_s)[0])
+            steers = self.plan.steers(t_s)
             if not (steers and self.cfg['altitude']):   # a set altitude holds in flight
-                altitude = float(self.plan.altitude(t_s)[0])
-            motors = bool(self.plan.motors_on(t_s)[0])
+                altitude = self.plan.altitude(t_s)
+            motors = self.plan.motors_on(t_s)
             target = self.plan_hold.target(steers, target, odom.position[:2])
             if not motors:
                 self.pid.reset()
