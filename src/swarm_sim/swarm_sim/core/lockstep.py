@@ -208,8 +208,16 @@ class CommandWait:
         self._last_seen = None
         self._checked = None
 
-    def check_due(self, now):
-        """Return whether it is time to ask the graph for the ``cmd_vel`` publisher again."""
+    def check_due(self, now, waiting=True):
+        """Return whether it is time to ask the graph for the ``cmd_vel`` publisher again.
+
+        Every ``check_every_s`` while a tick is ``waiting`` for its setpoint, or while no
+        controller is known to be up (not seen yet, or gone). A PID whose controller keeps
+        sending asks nothing between waits: a graph query walks every endpoint of the graph,
+        and a setpoint that came is proof enough (:meth:`answered`).
+        """
+        if not (waiting or not self.live or not self.seen):
+            return False
         return self._checked is None or now - self._checked > self.check_every_s
 
     def publishers(self, count, now):
@@ -228,9 +236,14 @@ class CommandWait:
         """Start waiting for a tick's setpoint at ``now``."""
         self.since = now
 
-    def answered(self):
-        """Note that the controller sent a setpoint: it is waited for again."""
+    def answered(self, now=None):
+        """Note that the controller sent a setpoint: it is waited for again.
+
+        Given ``now``, the setpoint counts as a sighting of its publisher at ``now``.
+        """
         self.unresponsive = False
+        if now is not None:
+            self._last_seen, self.seen, self.live = now, True, True
 
     def limit_s(self, tick_ns):
         """Return the wait for the setpoint of the tick at ``tick_ns`` [s]."""

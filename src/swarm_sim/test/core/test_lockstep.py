@@ -178,6 +178,20 @@ def test_a_controller_without_publisher_for_a_second_is_gone_and_not_waited_for(
     assert w.expects()
 
 
+def test_a_controller_that_keeps_sending_is_not_looked_up_between_waits():
+    w = CommandWait(3.0, 10.0, gone_after_s=1.0, check_every_s=0.2)
+    assert w.check_due(0.0, waiting=False)     # not seen yet: looked up
+    w.publishers(1, 0.0)
+    assert not w.check_due(0.5, waiting=False) and w.check_due(0.5, waiting=True)
+    w.answered(2.0)                            # a setpoint is a sighting of its publisher
+    w.publishers(0, 2.5)                       # a query that misses it half a second later
+    assert w.live and w.expects()
+    w.publishers(0, 3.1)
+    assert not w.live and w.check_due(3.4, waiting=False)   # gone: looked up until it is back
+    w.answered(4.0)
+    assert w.live and w.expects() and not w.check_due(4.5, waiting=False)
+
+
 # -- SilenceWatch ---------------------------------------------------------------------------
 
 def test_an_input_is_silent_after_the_limit_once_and_back_when_it_comes():

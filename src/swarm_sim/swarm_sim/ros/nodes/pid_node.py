@@ -159,7 +159,7 @@ class PidNode(Node):
         elif self.guard.setpoint is not None and t < self.guard.setpoint[0]:
             return self.health.reject('cmd_vel', f'stamped {t * 1e-9:.3f} s, older than the '
                                                  'setpoint in use')
-        self.wait.answered()
+        self.wait.answered(time.monotonic())
         self.guard.set(t, v)
         if self._pending is not None and self._pending[0] == t:
             self._answer(*self._pending)
@@ -219,7 +219,10 @@ class PidNode(Node):
         if not self.lockstep and (self._pending is None or self._pending[0] != 0):
             return   # real time waits so on step 0 only; later ticks have the short wait timer
         now = time.monotonic()
-        if self.wait.check_due(now):
+        # Graph queries are not free (at 50 drones composed, every PID asking each 0.2 s was
+        # 6.7 % of the flight's samples under py-spy): asked while a tick waits, or while no
+        # controller is known to be up.
+        if self.wait.check_due(now, waiting=self._pending is not None):
             self.wait.publishers(self.count_publishers(self._cmd_topic), now)
         if self._pending is None:
             return
