@@ -70,6 +70,7 @@ SHORTER = [
     (r'^python benchmarks/bench_noise_variants\.py\b',
      ['--seeds', '600:601', '--variants', 'kf,imm', '--workers', '1']),
     (r'^python benchmarks/bench_tracker_flight\.py\b', ['--seeds', '1200:1201', '--workers', '1']),
+    (r'^python benchmarks/bench_noise_progress\.py\b', ['--seeds', '600:601', '--workers', '1']),
     (r'^ros2 run swarm_gnn_controller train_rl\b',
      ['--episodes', '2', '--pretrain-episodes', '2', '--n-envs', '2', '--eval-episodes', '1']),
     (r'^ros2 run swarm_gnn_controller train\b', ['--curriculum', '1:1']),
@@ -220,7 +221,7 @@ class Probe:
 
 #: The README first, then the docs pages with commands (docs/results.md holds the experiments,
 #: docs/generalization.md the generalization benchmark and the default model's training,
-#: docs/noise.md flying under perception noise and gnn_robust's training, docs/live.md the
+#: docs/noise.md flying under perception noise and its models' training, docs/live.md the
 #: markers, the live server and the videos, docs/commands.md the missions experiment).
 BLOCKS = (readme_blocks() + readme_blocks(ROOT / 'docs' / 'results.md')
           + readme_blocks(ROOT / 'docs' / 'generalization.md')

@@ -71,6 +71,8 @@ class DaggerConfig:
     uncertainty: bool = False  # give the learner the filter's std per neighbour as an input
     size_per_sigma: float = 0.0  # [m per m of sigma] the expert's boid size grows with noise
     slow_per_sigma: float = 0.0  # [m/s per m of sigma] the expert's max speed falls with it
+    size_handover_radius: float = 0.0  # [m] near the goal the widening hands over (0: never)
+    goal_size_per_sigma: float = 0.0   # [m per m of sigma] the widening within that radius
     shield: bool = False       # fly with the safety shield after the learner, as --shield does
     safety: dict = field(default_factory=dict)  # SafetyParams fields changed for those flights
     label_shield: bool = False  # label with the expert's command after the safety shield
@@ -97,9 +99,11 @@ class DaggerConfig:
             if getattr(cfg, name) < 1:
                 raise ValueError(f'{name} must be >= 1, got {getattr(cfg, name)}')
         if (cfg.seed_offset < 0 or cfg.demo_batch_size < 0 or cfg.duration_s < 0
-                or not cfg.size_per_sigma >= 0 or not cfg.slow_per_sigma >= 0):
-            raise ValueError('seed_offset, demo_batch_size, duration_s, size_per_sigma and '
-                             'slow_per_sigma must be >= 0')
+                or not cfg.size_per_sigma >= 0 or not cfg.slow_per_sigma >= 0
+                or not cfg.size_handover_radius >= 0 or not cfg.goal_size_per_sigma >= 0):
+            raise ValueError('seed_offset, demo_batch_size, duration_s, size_per_sigma, '
+                             'slow_per_sigma, size_handover_radius and goal_size_per_sigma '
+                             'must be >= 0')
         sigmas = cfg.noise_sigmas
         if (not isinstance(sigmas, list) or not sigmas
                 or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0
@@ -338,6 +342,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--slow-per-sigma', type=float, default=None, metavar='V',
                    help="lower the expert's max speed by V m/s per metre of the episode's sigma "
                         '(at least a fifth of it is kept; default 0)')
+    p.add_argument('--size-handover-radius', type=float, default=None, metavar='R',
+                   help="within R metres of the goal the expert's widening is "
+                        '--goal-size-per-sigma instead, blended back by 2R, so the swarm kept '
+                        'apart on the way packs at the goal (default 0: no hand-over)')
+    p.add_argument('--goal-size-per-sigma', type=float, default=None, metavar='M',
+                   help='the widening within --size-handover-radius of the goal [m per m of '
+                        'sigma] (default 0: the expert packs as without noise)')
     p.add_argument('--no-filter', dest='filter', action='store_false', default=None,
                    help='fly on the raw noisy observations (default: Kalman-filtered)')
     p.add_argument('--filter-motion', choices=('cv', 'imm'), default=None,

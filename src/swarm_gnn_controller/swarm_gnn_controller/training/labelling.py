@@ -94,6 +94,34 @@ class LabellingPolicy:
         return cmd
 
 
+class HandoverExpert:
+    """Labels with ``wide`` far from the goal and with ``near`` close to it.
+
+    Within ``radius`` [m] of the goal a drone's label is ``near``'s command, beyond twice that
+    ``wide``'s, and in between the two blended linearly with the distance (the shape of the
+    shield's hand-over, ``swarm_sim.core.safety``). Both are Boids policies on the same inputs.
+    """
+
+    uses_uncertainty = False
+
+    def __init__(self, wide, near, radius):
+        if not radius > 0:
+            raise ValueError(f'hand-over radius must be > 0 [m], got {radius}')
+        self.wide, self.near, self.radius = wide, near, float(radius)
+
+    def command(self, own, others, others_mask, goal, obstacles, obstacle_radii,
+                obstacle_mask=None, others_std=None):
+        """Return the blended velocity setpoints (B, dim), as ``BoidsPolicy.command``."""
+        inputs = (own, others, others_mask, goal, obstacles, obstacle_radii, obstacle_mask)
+        wide, near = self.wide.command(*inputs), self.near.command(*inputs)
+        own = np.asarray(own, dtype=float)
+        dim = own.shape[-1] // 2
+        distance = np.linalg.norm(np.asarray(goal, dtype=float)[..., :dim] - own[..., :dim],
+                                  axis=-1)
+        w = np.clip(distance / self.radius - 1.0, 0.0, 1.0)[..., None]
+        return w * wide + (1.0 - w) * near
+
+
 def expert_at(expert, sigma, cfg):
     """Return the Boids ``expert`` that labels an episode at noise ``sigma``.
 
@@ -101,7 +129,10 @@ def expert_at(expert, sigma, cfg):
 
     The noisier the view, the wider apart and the slower the labels keep the swarm
     (``cfg.size_per_sigma``, ``cfg.slow_per_sigma``): an expert whose commands a learner can
-    follow from what it perceives. At sigma 0, or with both at 0, ``expert`` itself.
+    follow from what it perceives. With ``cfg.size_handover_radius`` > 0 the widening hands
+    over near the goal to ``cfg.goal_size_per_sigma`` (:class:`HandoverExpert`): a swarm kept
+    apart on the way still packs into the goal's tolerance. At sigma 0, or with no widening
+    and no slowing, ``expert`` itself.
     """
     if sigma <= 0 or (cfg.size_per_sigma <= 0 and cfg.slow_per_sigma <= 0):
         return expert
@@ -109,9 +140,13 @@ def expert_at(expert, sigma, cfg):
 
     from boids_expert.policy import BoidsPolicy
     p = expert.params
-    return BoidsPolicy(replace(
-        p, size=p.size + cfg.size_per_sigma * sigma,
-        max_speed=max(0.2 * p.max_speed, p.max_speed - cfg.slow_per_sigma * sigma)))
+    speed = max(0.2 * p.max_speed, p.max_speed - cfg.slow_per_sigma * sigma)
+    wide = BoidsPolicy(replace(p, size=p.size + cfg.size_per_sigma * sigma, max_speed=speed))
+    if cfg.size_handover_radius <= 0:
+        return wide
+    near = BoidsPolicy(replace(p, size=p.size + cfg.goal_size_per_sigma * sigma,
+                               max_speed=speed))
+    return HandoverExpert(wide, near, cfg.size_handover_radius)
 
 
 def fly_and_label(task):

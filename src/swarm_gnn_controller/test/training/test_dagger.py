@@ -151,6 +151,9 @@ def test_bad_configs_are_refused_with_one_line(capsys):
     cfg = dagger.DaggerConfig.from_sources(None, {'model': 'm', 'out': 'o.pt',
                                                   'filter_motion': 'imm'})
     assert cfg.filter_motion == 'imm'
+    with pytest.raises(ValueError, match='size_handover_radius and goal_size_per_sigma must be'):
+        dagger.DaggerConfig.from_sources(None, {'model': 'm', 'out': 'o.pt',
+                                                'size_handover_radius': -1.0})
 
 
 def test_shielded_labels_keep_the_shields_margin():
@@ -196,3 +199,34 @@ def test_a_batched_labelling_flight_keeps_every_drones_samples_in_order():
     for a, b in zip(one, batch, strict=True):
         for part_a, part_b in zip(a, b, strict=True):   # own, others, ..., label, command
             np.testing.assert_allclose(part_b, part_a, rtol=0, atol=1e-3)
+
+
+def test_the_noisy_expert_widens_the_swarm_on_the_way_and_packs_it_at_the_goal():
+    """expert_at with a hand-over: the wide expert far out, the noise-free size at the goal."""
+    from dataclasses import replace
+
+    from boids_expert.boids import BoidsPolicy
+
+    base = make_policy('general_fast')
+    cfg = dagger.DaggerConfig(model='m', out='o', size_per_sigma=0.3, size_handover_radius=1.0)
+    expert = labelling.expert_at(base, 0.8, cfg)
+    wide = BoidsPolicy(replace(base.params, size=base.params.size + 0.24))
+    goal = np.array([[0.0, 0.0]])
+    obstacles, radii = np.zeros((1, 0, 2)), np.zeros((1, 0))
+
+    def commands(x):   # a drone at (x, 0), a neighbour 0.55 m to its side
+        own = np.array([[x, 0.0, 0.0, 0.0]])
+        others = np.array([[[x, 0.55, 0.0, 0.0]]])
+        args = (own, others, np.array([[True]]), goal, obstacles, radii)
+        return expert.command(*args), wide.command(*args), base.command(*args)
+
+    far, far_wide, _ = commands(3.0)      # beyond twice the radius: the wide expert
+    np.testing.assert_array_equal(far, far_wide)
+    near, near_wide, near_base = commands(0.8)   # within the radius: the noise-free one
+    np.testing.assert_array_equal(near, near_base)
+    assert near_wide[0, 1] < near_base[0, 1] - 1e-3   # the wide one would push it away more
+    half, half_wide, half_base = commands(1.5)   # half way: half of each
+    np.testing.assert_allclose(half, 0.5 * (half_wide + half_base), rtol=1e-12)
+    assert labelling.expert_at(base, 0.0, cfg) is base   # no noise: the expert itself
+    with pytest.raises(ValueError, match='hand-over radius'):
+        labelling.HandoverExpert(wide, base, 0.0)

@@ -66,6 +66,11 @@
     # safety shield: the standard deviations added to the drone margins near the goal
     # float; range [0.0, 10.0]
     safety_handover_sigmas: 1.0
+    # safety shield (safety_epsilon 0 only): a drone may follow a neighbour flying away inside its
+    # margin at the perceived speed less this share of the margin's sigmas in that velocity's
+    # standard deviations; 0: at the perceived speed
+    # float; range [0.0, 10.0]
+    safety_credit_scale: 1.0
     # realtime: longest wait on a tick for the relay's observation of that tick before acting on
     # the newest one [s wall]; the observation takes one hop more than odom
     # float; range [0.0, 1.0]

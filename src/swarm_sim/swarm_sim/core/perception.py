@@ -48,15 +48,17 @@ class ObservationFilter:
     Args:
         sigma: standard deviation of the observation noise on positions [m], velocities [m/s],
             goal and obstacle positions [m]; 0 disables the filter.
-        accel_sigma: process noise of the other drones' motion [m/s^1.5].
+        accel_sigma: process noise of the other drones' motion [m/s^1.5] ('imm': of its
+            manoeuvring model); None: the module's ``ACCEL_SIGMA`` when the filter is made.
         motion: ``'cv'`` (constant velocity) or ``'imm'`` (manoeuvring, steady flight or
             hovering: an interacting multiple model filter).
 
     """
 
-    def __init__(self, sigma, accel_sigma=ACCEL_SIGMA, motion='cv'):
+    def __init__(self, sigma, accel_sigma=None, motion='cv'):
         if not np.isfinite(sigma) or sigma < 0:
             raise ValueError(f'filter sigma must be a finite number >= 0, got {sigma}')
+        accel_sigma = ACCEL_SIGMA if accel_sigma is None else accel_sigma
         if not np.isfinite(accel_sigma) or accel_sigma <= 0:
             raise ValueError(f'filter accel_sigma must be a finite number > 0, got {accel_sigma}')
         if motion not in MOTIONS:
@@ -269,7 +271,7 @@ class SwarmFilter:
     for :class:`ObservationFilter`.
     """
 
-    def __init__(self, sigma, accel_sigma=ACCEL_SIGMA, motion='cv'):
+    def __init__(self, sigma, accel_sigma=None, motion='cv'):
         self._rows = ObservationFilter(sigma, accel_sigma, motion)
         self.sigma = self._rows.sigma
         self._shape = (0, 0, 0)   # (drones, others, obstacles) of the last call

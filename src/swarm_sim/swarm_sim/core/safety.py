@@ -14,8 +14,8 @@ so a drone may not close in on a neighbour inside the margin (it is never pushed
 the policy's own separation does that, and pushing on phantom neighbours spreads the swarm),
 and it backs off an obstacle it is too close to. ``away_j = max(0, u_j . n - sigmas *
 vstd_j)`` is the speed at which j is perceived to move away (u_j its perceived velocity,
-vstd_j that velocity's uncertainty): the bound is on the *closing* speed, so a drone may follow
-a neighbour that flies ahead of it. Without that credit (the shield before 2026-12-18) every
+vstd_j that velocity's uncertainty; ``credit_scale`` scales that cut, 1 as shipped): the bound
+is on the *closing* speed, so a drone may follow a neighbour that flies ahead of it. Without that credit (the shield before 2026-12-18) every
 drone behind another in a flock at 0.4 m had to slow to 0.3 m/s: on the deployment scenario the
 shielded swarm reached the goal 2 s later (last drone at 10.2 s instead of 8.2 s).
 
@@ -96,10 +96,11 @@ class SafetyParams:
     epsilon: float = 0.0             # [-] chance constraint per pair and tick (0: sigma rule)
     contact_distance: float = 0.12   # [m] centre distance at which two drones touch
     horizon_s: float = 0.2           # [s] the estimate's doubt is grown over this time
+    credit_scale: float = 1.0        # [-] the follow credit is cut by this x sigmas velocity stds
 
     def __post_init__(self):
         for name in ('distance', 'sigmas', 'obstacle_distance', 'handover_radius',
-                     'handover_sigmas', 'contact_distance', 'horizon_s'):
+                     'handover_sigmas', 'contact_distance', 'horizon_s', 'credit_scale'):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f'safety {name} must be a finite number >= 0, got {value}')
@@ -223,7 +224,7 @@ def shield(velocity, drone_id, view, params):
         moving = np.einsum('ij,ij->i', np.asarray(view.velocity, dtype=float)[others, :2],
                            toward)
         if params.epsilon == 0.0:   # the sigma rule's credit
-            moving = moving - params.sigmas_at(goal_distance) * others_vstd
+            moving = moving - params.credit_scale * params.sigmas_at(goal_distance) * others_vstd
         away = np.maximum(0.0, moving)
     bound = np.concatenate([
         np.maximum(0.0, params.gain * (to_drones - margin_drones)) + away,
@@ -317,7 +318,7 @@ def shield_batch(velocity, drone_ids, views, params):
                               for i in rows])[others[rows]].reshape(len(rows), k, 2)
         moving = np.einsum('bij,bij->bi', perceived, toward)
         if params.epsilon == 0.0:
-            moving = moving - sigmas[rows] * velocity_std[rows]
+            moving = moving - params.credit_scale * sigmas[rows] * velocity_std[rows]
         away[rows] = np.maximum(0.0, moving)
     bound = np.concatenate([np.maximum(0.0, params.gain * (to_drones - margin_drones)) + away,
                             params.gain * (to_obstacles - margin_obstacles)], axis=1)

@@ -40,7 +40,7 @@ TRANSPORTS = ('ros', 'inproc')
 #: The SafetyParams fields a controller node takes as ``safety_<field>`` parameters; the
 #: others follow from the node (``horizon_s``: its controller period) or from the drone.
 SAFETY_PARAMETERS = ('distance', 'sigmas', 'gain', 'obstacle_distance', 'epsilon',
-                     'handover_radius', 'handover_sigmas')
+                     'handover_radius', 'handover_sigmas', 'credit_scale')
 
 
 @dataclass(frozen=True)

@@ -85,6 +85,12 @@ def test_the_bound_is_on_the_closing_speed_so_a_drone_may_follow_one_flying_ahea
     # Only what is known of its velocity counts: 2 sigmas of 0.4 m/s take 0.8 m/s off the credit.
     np.testing.assert_allclose(shielded([2.0, 0.0], [[0.2, 0.0]], others_velocity=[[1.0, 0.0]],
                                         velocity_std=[0.4]), [0.2, 0.0], atol=1e-12)
+    # credit_scale 0.5 takes one sigma off, 0 none (the perceived speed, doubt and all).
+    for scale, follow in ((0.5, 0.6), (0.0, 1.0)):
+        params = SafetyParams(gain=2.0, epsilon=0.0, credit_scale=scale)
+        np.testing.assert_allclose(shielded([2.0, 0.0], [[0.2, 0.0]], others_velocity=[[1.0, 0.0]],
+                                            velocity_std=[0.4], params=params), [follow, 0.0],
+                                   atol=1e-12)
 
 
 def test_a_neighbour_coming_closer_does_not_push_the_drone_away():
@@ -151,6 +157,7 @@ def test_near_the_goal_the_margin_hands_over_to_fewer_sigmas():
 
 @pytest.mark.parametrize('changes, message', [
     ({'distance': -0.1}, 'distance must be'), ({'handover_sigmas': -1.0}, 'handover_sigmas'),
+    ({'credit_scale': -0.5}, 'credit_scale'),
     ({'sigmas': float('nan')}, 'sigmas must be'),
     ({'gain': 0.0}, 'gain must be'), ({'obstacle_distance': float('inf')}, 'obstacle_distance'),
     ({'epsilon': 1.0}, 'epsilon must be'), ({'epsilon': -0.01}, 'epsilon must be'),
@@ -238,8 +245,9 @@ def test_the_projection_is_the_one_half_plane_at_a_time_sweep_bit_for_bit():
 
 
 @pytest.mark.parametrize('params', [SafetyParams(), SafetyParams(epsilon=0.005),
-                                    SafetyParams(handover_radius=0.0, sigmas=1.0)],
-                         ids=['sigma rule', 'chance constraint', 'no hand-over'])
+                                    SafetyParams(handover_radius=0.0, sigmas=1.0),
+                                    SafetyParams(credit_scale=0.5)],
+                         ids=['sigma rule', 'chance constraint', 'no hand-over', 'half credit'])
 def test_the_batched_shield_equals_the_shield_of_each_drone_to_the_bit(params):
     """shield_batch (the in-process runner's) against shield (each controller node's)."""
     from swarm_sim.core.safety import shield_batch

@@ -72,7 +72,7 @@ def test_a_bad_spec_is_one_line_that_names_the_file_and_the_key(text, message, t
 
 @pytest.mark.parametrize('safety', [None, SafetyParams(),
                                     SafetyParams(sigmas=1.0, gain=2.0, epsilon=0.01,
-                                                 handover_radius=0.0)])
+                                                 handover_radius=0.0, credit_scale=0.5)])
 def test_the_node_parameters_give_the_controller_the_spec_s_shield(safety):
     # What the bring-up sets over the controller node's defaults, read back as the node does.
     defaults = {f'safety_{name}': getattr(SafetyParams(), name) for name in SAFETY_PARAMETERS}
@@ -88,7 +88,8 @@ def test_the_node_parameters_give_the_controller_the_spec_s_shield(safety):
     # Settings at their defaults are left to the node (and to a --params-file).
     assert set(given) - {'filter_sigma', 'filter_motion', 'safety_distance'} == (
         set() if safety in (None, SafetyParams()) else
-        {'safety_sigmas', 'safety_gain', 'safety_epsilon', 'safety_handover_radius'})
+        {'safety_sigmas', 'safety_gain', 'safety_epsilon', 'safety_handover_radius',
+         'safety_credit_scale'})
 
 
 def test_the_relay_parameters_are_the_channel_s():

@@ -84,6 +84,10 @@ COMMON_PARAMS = [
     Param('safety_handover_sigmas', SafetyParams.handover_sigmas,
           'safety shield: the standard deviations added to the drone margins near the goal',
           0.0, 10.0),
+    Param('safety_credit_scale', SafetyParams.credit_scale,
+          'safety shield (safety_epsilon 0 only): a drone may follow a neighbour flying away '
+          'inside its margin at the perceived speed less this share of the margin\'s sigmas '
+          "in that velocity's standard deviations; 0: at the perceived speed", 0.0, 10.0),
     Param('observation_wait_s', 0.05,
           "realtime: longest wait on a tick for the relay's observation of that tick before "
           'acting on the newest one [s wall]; the observation takes one hop more than odom',
