@@ -282,7 +282,7 @@ def test_a_run_folders_spec_flies_that_run_again_and_the_flags_given_win(tmp_pat
                                       '--seed', '601', '--duration', '3')
     assert first.returncode == 0, first.stderr[-3000:]
     spec = load_spec(tmp_path / 'a' / 'spec.yaml')
-    assert (spec.model, spec.seed, spec.transport) == ('gnn_robust', 601, 'inproc')
+    assert (spec.model, spec.seed, spec.transport) == ('gnn_robust_arrive', 601, 'inproc')
     assert spec.noise.position_sigma == 0.8 and spec.perception.filter_sigma == 0.8
     assert spec.shielded
     again, summary_again, states_again = swarm_up(tmp_path / 'b', '--spec',
@@ -295,7 +295,7 @@ def test_a_run_folders_spec_flies_that_run_again_and_the_flags_given_win(tmp_pat
                                        '--no-shield')
     assert other.returncode == 0, other.stderr[-3000:]
     assert summary_other['seed'] == 602 and summary_other['shield'] is False
-    assert summary_other['filter_sigma'] == 0.8 and summary_other['model'] == 'gnn_robust'
+    assert summary_other['filter_sigma'] == 0.8 and summary_other['model'] == 'gnn_robust_arrive'
     # Another controller than the file's: its own default model, not the file's.
     boids, summary_boids, _ = swarm_up(tmp_path / 'd', '--spec', str(tmp_path / 'a' / 'spec.yaml'),
                                        '--controller', 'boids', '--duration', '1')
@@ -539,19 +539,18 @@ def test_the_gnn_flies_shielded_by_default(tmp_path, args, shielded):
 
 def test_noise_alone_flies_the_noise_configuration_without_contact(tmp_path):
     """``swarm_up --noise 0.8`` alone flies docs/noise.md's configuration for noisy perception
-    (gnn_robust, the controllers' Kalman filter at the noise's sigma, the shield as the GNN
-    flies by default) on one fixed noisy episode of the deployment scenario at sigma 0.8,
+    (gnn_robust_arrive, the controllers' Kalman filter at the noise's sigma, the shield as the
+    GNN flies by default) on one fixed noisy episode of the deployment scenario at sigma 0.8,
     through the composed graph in lockstep.
 
-    Seed 601 is one of the tune seeds (600-639) the configuration was chosen on; it flies this
-    episode without contact (in-process: closest pair 0.39 m, 2 of 5 drones inside the 0.75 m
-    tolerance, the others 0.77-1.57 m from the goal). At sigma 0.8 the swarm is kept safe more
-    than packed: docs/noise.md has the held-out figures.
+    Seed 601 is one of the tune seeds (600-679) the configuration was chosen on; it flies this
+    episode without contact (in-process: closest pair 0.30 m, 3 of 5 drones inside the 0.75 m
+    tolerance at the end, 12 s). docs/noise.md has the held-out figures.
     """
     result, summary, states = swarm_up(tmp_path, '--noise', '0.8', '--seed', '601', '--compose')
     assert result.returncode == 0, result.stderr[-3000:]
     assert summary['completed'] and summary['late_inputs'] == 0
-    assert summary['model'] == 'gnn_robust'   # the model trained for noise
+    assert summary['model'] == 'gnn_robust_arrive'   # the model trained for noise
     assert summary['shield'] is True and summary['filter_sigma'] == 0.8
     assert summary['filter_motion'] == 'cv'   # the default model of the neighbours' motion
     assert summary['noise']['position_sigma'] == 0.8

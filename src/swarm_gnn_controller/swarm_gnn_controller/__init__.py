@@ -7,4 +7,4 @@
 #: The controller kind of ``swarm_up --controller gnn``.
 CONTROLLER = {'package': 'swarm_gnn_controller', 'executable': 'gnn_controller',
               'model_param': 'model', 'default_model': 'gnn_general_fast',
-              'noise_model': 'gnn_robust', 'shield': True}
+              'noise_model': 'gnn_robust_arrive', 'shield': True}

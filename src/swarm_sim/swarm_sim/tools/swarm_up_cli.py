@@ -77,8 +77,8 @@ def build_parser():
                         help='controller on every drone (default: gnn)')
     parser.add_argument('--model', default=None,
                         help='GNN checkpoint (name or path; default gnn_general_fast, and '
-                             'gnn_robust, the model trained for noise, with --noise) or Boids '
-                             'preset (default: default)')
+                             'gnn_robust_arrive, the model trained for noise, with --noise) or '
+                             'Boids preset (default: default)')
     parser.add_argument('--noise', type=float, default=None,
                         help='Gaussian sigma on what each drone perceives of the others, the '
                              'goal and the obstacles [m, m/s]; the controllers then filter at '
