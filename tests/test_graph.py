@@ -310,7 +310,8 @@ def test_dry_run_prints_a_command_per_node_and_starts_and_writes_nothing(tmp_pat
     assert result.returncode == 0, result.stderr[-3000:]
     head, *nodes = result.stdout.strip().splitlines()
     # --noise alone: the model trained for noise, filtered at the noise's sigma (issue 29).
-    assert head.startswith('deployment: 3 drones, ') and 'gnn (gnn_robust, shielded)' in head
+    assert head.startswith('deployment: 3 drones, ')
+    assert 'gnn (gnn_robust_arrive, shielded)' in head, head
     assert 'noise 0.3, filter sigma 0.3 (cv)' in head, head
     assert len(nodes) == 2 + 3 * 3, nodes   # simulator, metrics; relay, controller, PID each
     drone0 = [n for n in nodes if '__ns:=/drone0 ' in n]

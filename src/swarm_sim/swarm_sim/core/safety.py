@@ -15,9 +15,10 @@ the policy's own separation does that, and pushing on phantom neighbours spreads
 and it backs off an obstacle it is too close to. ``away_j = max(0, u_j . n - sigmas *
 vstd_j)`` is the speed at which j is perceived to move away (u_j its perceived velocity,
 vstd_j that velocity's uncertainty; ``credit_scale`` scales that cut, 1 as shipped): the bound
-is on the *closing* speed, so a drone may follow a neighbour that flies ahead of it. Without that credit (the shield before 2026-12-18) every
-drone behind another in a flock at 0.4 m had to slow to 0.3 m/s: on the deployment scenario the
-shielded swarm reached the goal 2 s later (last drone at 10.2 s instead of 8.2 s).
+is on the *closing* speed, so a drone may follow a neighbour that flies ahead of it. Without
+that credit (the shield before 2026-12-18) every drone behind another in a flock at 0.4 m had
+to slow to 0.3 m/s: on the deployment scenario the shielded swarm reached the goal 2 s later
+(last drone at 10.2 s instead of 8.2 s).
 
 Unfiltered, the shield knows of no uncertainty (both stds are 0): the perceived velocities are
 taken as they come, noise included.

@@ -86,7 +86,7 @@ COMMON_PARAMS = [
           0.0, 10.0),
     Param('safety_credit_scale', SafetyParams.credit_scale,
           'safety shield (safety_epsilon 0 only): a drone may follow a neighbour flying away '
-          'inside its margin at the perceived speed less this share of the margin\'s sigmas '
+          "inside its margin at the perceived speed less this share of the margin's sigmas "
           "in that velocity's standard deviations; 0: at the perceived speed", 0.0, 10.0),
     Param('observation_wait_s', 0.05,
           "realtime: longest wait on a tick for the relay's observation of that tick before "
